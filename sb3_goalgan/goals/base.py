@@ -1,0 +1,64 @@
+"""The goal-environment layer shared by Goal GAN and goalGAIL.
+
+A :class:`GoalAdapter` knows how to put an arbitrary *continuous* goal (and optionally a fixed start)
+into one family of goal-conditioned envs, what the goal space is, and which goals are feasible.
+Gymnasium-Robotics' reset options take maze *cells* only, so adapters write the goal into the
+unwrapped env and rebuild the observation themselves.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+class GoalAdapter(ABC):
+    """Sets continuous goals on one env family.
+
+    :ivar goal_low: lower bound of the goal space, shape ``(goal_dim,)``
+    :ivar goal_high: upper bound of the goal space, shape ``(goal_dim,)``
+    :ivar distance_threshold: success radius epsilon: success iff ``||achieved - goal|| <= distance_threshold``
+    """
+
+    goal_low: np.ndarray
+    goal_high: np.ndarray
+    distance_threshold: float
+
+    @property
+    def goal_dim(self) -> int:
+        return int(self.goal_low.shape[0])
+
+    @abstractmethod
+    def reset_to_goal(
+        self, env: gym.Env, goal: np.ndarray, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Reset ``env`` (from its fixed start, if the adapter has one) so that its desired goal is ``goal``.
+
+        :return: the (rebuilt) first observation, whose ``desired_goal`` equals ``goal``, and the reset info
+        """
+
+    @abstractmethod
+    def feasible_goals(self) -> np.ndarray:
+        """The fixed grid of feasible goals coverage is measured on, shape ``(n_goals, goal_dim)``."""
+
+    @abstractmethod
+    def is_feasible(self, goals: np.ndarray) -> np.ndarray:
+        """Bool array, shape ``(n,)``: which goals a perfect policy could reach."""
+
+    @abstractmethod
+    def sample_feasible(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` goals drawn uniformly from the feasible set, shape ``(n, goal_dim)``."""
+
+    def sample_uniform(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` goals drawn uniformly from the goal-space box (feasible or not)."""
+        return rng.uniform(self.goal_low, self.goal_high, size=(n, self.goal_dim)).astype(np.float32)
+
+    def success(self, achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Bool array: within ``distance_threshold`` of the goal (last axis is the goal vector)."""
+        return np.linalg.norm(np.asarray(achieved_goal) - np.asarray(goal), axis=-1) <= self.distance_threshold
+
+    def draw(self, ax: Any) -> None:  # noqa: B027 - optional hook
+        """Draw the env's walls / feasible region on a matplotlib axis (2-D goal spaces)."""
