@@ -62,3 +62,32 @@ class GoalAdapter(ABC):
 
     def draw(self, ax: Any) -> None:  # noqa: B027 - optional hook
         """Draw the env's walls / feasible region on a matplotlib axis (2-D goal spaces)."""
+
+    def _check_goal(self, goal: np.ndarray) -> np.ndarray:
+        """``goal`` as a flat float64 copy of shape ``(goal_dim,)``; raises ``ValueError`` otherwise."""
+        goal = np.array(goal, dtype=np.float64).reshape(-1)
+        if goal.shape != (self.goal_dim,):
+            raise ValueError(f"{type(self).__name__}: goal must have {self.goal_dim} entries, got shape {goal.shape}")
+        return goal
+
+
+def unwrapped_chain(env: gym.Env) -> list[gym.Env]:
+    """The wrappers of ``env`` from the outermost inwards, ending with ``env.unwrapped``."""
+    chain = [env]
+    while isinstance(chain[-1], gym.Wrapper):
+        chain.append(chain[-1].env)
+    return chain
+
+
+def rewrap_observation(env: gym.Env, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Pass an observation built by the *unwrapped* env through the observation wrappers of ``env``.
+
+    Adapters rebuild the first observation after writing the goal into ``env.unwrapped``; that observation never
+    went through the wrapper chain, so any :class:`gymnasium.ObservationWrapper` (e.g. a flattening wrapper)
+    is re-applied here, innermost first. Other wrappers (``TimeLimit``, ``OrderEnforcing``, ``Monitor``...)
+    return the inner observation unchanged at reset, so skipping them is correct.
+    """
+    for wrapper in reversed(unwrapped_chain(env)[:-1]):
+        if isinstance(wrapper, gym.ObservationWrapper):
+            obs = wrapper.observation(obs)
+    return obs

@@ -1,0 +1,399 @@
+"""Coverage: the Goal GAN evaluation metric (Florensa et al., ICML 2018, Sec. 5).
+
+Coverage is the policy's success rate over a fixed grid of *feasible* goals (:meth:`GoalAdapter.feasible_goals`),
+one episode (or ``n_rollouts``) per goal from the adapter's start, where an episode succeeds if the agent is
+within ``distance_threshold`` of the goal at *any* step of the horizon (not only at the last one).
+
+Episodes stop at the first success: the outcome is settled then, and it keeps coverage cheap enough to evaluate
+often. ``env_steps`` counts the steps actually simulated.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_goalgan.envs.point_mass import PointMassEnv
+from sb3_goalgan.goals.base import GoalAdapter, unwrapped_chain
+
+#: A policy: an SB3 model (anything with ``predict(obs, deterministic=...)``) or ``obs_batch -> actions``.
+PolicyLike = Any
+
+#: Columns of the project's shared results CSV.
+RESULTS_COLUMNS = ("method", "env", "seed", "env_steps", "coverage")
+
+
+@dataclass
+class CoverageResult:
+    """Outcome of :func:`evaluate_coverage`.
+
+    :param coverage: mean success over the goals (and rollouts), in ``[0, 1]``
+    :param per_goal: success rate of each goal over its rollouts, shape ``(n_goals,)``
+    :param goals: the evaluated goals, shape ``(n_goals, goal_dim)``
+    :param env_steps: environment steps simulated by the evaluation
+    :param n_rollouts: episodes per goal
+    """
+
+    coverage: float
+    per_goal: np.ndarray
+    goals: np.ndarray
+    env_steps: int
+    n_rollouts: int = 1
+
+
+def predict_actions(policy: PolicyLike, obs: Any, deterministic: bool = True) -> np.ndarray:
+    """Batch of actions from an SB3 model (``.predict``) or a plain callable ``obs_batch -> actions``."""
+    if hasattr(policy, "predict"):
+        actions, _ = policy.predict(obs, deterministic=deterministic)
+    elif callable(policy):
+        actions = policy(obs)
+    else:
+        raise TypeError(f"policy must have .predict(obs, deterministic) or be callable, got {type(policy).__name__}")
+    return np.asarray(actions)
+
+
+def _stack(obs_list: Sequence[Any]) -> Any:
+    if isinstance(obs_list[0], dict):
+        return {key: np.stack([o[key] for o in obs_list]) for key in obs_list[0]}
+    return np.stack(obs_list)
+
+
+def episode_horizon(env: gym.Env) -> int | None:
+    """``max_episode_steps`` of the env's ``TimeLimit`` (or its spec), ``None`` if it has none."""
+    for wrapper in unwrapped_chain(env):
+        if isinstance(wrapper, gym.wrappers.TimeLimit):
+            return int(wrapper._max_episode_steps)
+    spec = getattr(env, "spec", None)
+    return None if spec is None or spec.max_episode_steps is None else int(spec.max_episode_steps)
+
+
+def _is_plain_point_mass(env: gym.Env) -> bool:
+    """True if ``env`` is a point mass whose wrappers leave observations, actions and rewards unchanged."""
+    if not isinstance(env.unwrapped, PointMassEnv):
+        return False
+    transparent: tuple[type, ...] = (
+        gym.wrappers.TimeLimit,
+        gym.wrappers.OrderEnforcing,
+        gym.wrappers.PassiveEnvChecker,
+        gym.wrappers.RecordEpisodeStatistics,
+    )
+    try:
+        from stable_baselines3.common.monitor import Monitor
+
+        transparent += (Monitor,)
+    except ImportError:  # pragma: no cover - SB3 is a dependency
+        pass
+    return all(type(w) in transparent for w in unwrapped_chain(env)[:-1])
+
+
+def evaluate_coverage(
+    model_or_policy: PolicyLike,
+    env: gym.Env | Sequence[gym.Env],
+    adapter: GoalAdapter | None = None,
+    goals: np.ndarray | None = None,
+    n_rollouts: int = 1,
+    deterministic: bool = True,
+    seed: int | None = 0,
+    max_steps: int | None = None,
+    batched: bool | None = None,
+) -> CoverageResult:
+    """Success rate of a policy over a fixed set of goals (Goal GAN's coverage).
+
+    Three ways to run, all giving the same numbers for a deterministic policy:
+
+    - point-mass fast path (default when ``env`` is an unmodified point mass): all goals x rollouts advance
+      together through the env's own vectorised dynamics, one ``predict`` call per time step;
+    - ``env`` a sequence of envs (copies of one env): lockstep, ``len(env)`` goals at a time, one batched
+      ``predict`` per step;
+    - ``env`` a single env: one goal at a time (fine for mazes: 112 goals x 300 steps).
+
+    :param model_or_policy: SB3 model, or callable mapping a batch of observations to a batch of actions
+    :param env: the evaluation env, or a sequence of identical envs to run in lockstep
+    :param adapter: goal adapter; ``None`` for :func:`~sb3_goalgan.goals.make_adapter` on ``env``
+    :param goals: goals to evaluate, shape ``(n, goal_dim)``; ``None`` for ``adapter.feasible_goals()``
+    :param n_rollouts: episodes per goal (> 1 only matters for stochastic policies or envs)
+    :param deterministic: passed to ``predict``
+    :param seed: episode ``k`` (goal-major, then rollout) is reset with ``seed + k``, so each goal's result does not
+        depend on the evaluation order; ``None`` leaves the env's RNG alone
+    :param max_steps: horizon; ``None`` for the env's time limit (the episode also ends when the env says so)
+    :param batched: force (``True``) or forbid (``False``) the point-mass fast path; ``None`` = auto
+    """
+    envs = list(env) if isinstance(env, Sequence) else [env]
+    if not envs:
+        raise ValueError("evaluate_coverage: got an empty sequence of envs")
+    if adapter is None:
+        from sb3_goalgan.goals import make_adapter
+
+        adapter = make_adapter(envs[0])
+    goals = adapter.feasible_goals() if goals is None else np.asarray(goals, dtype=np.float32)
+    goals = goals.reshape(-1, adapter.goal_dim)
+    if n_rollouts < 1:
+        raise ValueError(f"n_rollouts must be >= 1, got {n_rollouts}")
+    horizon = max_steps if max_steps is not None else episode_horizon(envs[0])
+
+    use_fast = batched if batched is not None else (len(envs) == 1 and _is_plain_point_mass(envs[0]))
+    if use_fast:
+        if not isinstance(envs[0].unwrapped, PointMassEnv):
+            raise ValueError("evaluate_coverage: batched=True needs a point-mass env")
+        if horizon is None:
+            raise ValueError("evaluate_coverage: the point-mass env has no time limit; pass max_steps")
+        success, steps = _rollout_point_mass(
+            model_or_policy, envs[0].unwrapped, goals, n_rollouts, deterministic, horizon
+        )
+    else:
+        success, steps = _rollout_lockstep(
+            model_or_policy, envs, adapter, goals, n_rollouts, deterministic, seed, horizon
+        )
+    per_goal = success.reshape(len(goals), n_rollouts).mean(axis=1)
+    return CoverageResult(
+        coverage=float(per_goal.mean()) if len(goals) else 0.0,
+        per_goal=per_goal,
+        goals=goals,
+        env_steps=int(steps),
+        n_rollouts=n_rollouts,
+    )
+
+
+def _rollout_point_mass(
+    policy: PolicyLike, env: PointMassEnv, goals: np.ndarray, n_rollouts: int, deterministic: bool, horizon: int
+) -> tuple[np.ndarray, int]:
+    desired = np.repeat(goals, n_rollouts, axis=0).astype(np.float32)
+    pos = np.broadcast_to(env.start, desired.shape).astype(np.float32)
+    pos = np.minimum(np.maximum(pos, env.feasible_low), env.feasible_high)
+    success = np.zeros(len(desired), dtype=bool)
+    steps = 0
+    for _ in range(horizon):
+        active = ~success
+        if not active.any():
+            break
+        # The whole batch goes through predict (a single forward pass); finished rows simply do not move.
+        obs = {"observation": pos.copy(), "achieved_goal": pos.copy(), "desired_goal": desired}
+        actions = predict_actions(policy, obs, deterministic).reshape(len(desired), env.n_dims)
+        pos = np.where(active[:, None], env.move(pos, actions), pos)
+        steps += int(active.sum())
+        success |= active & env.is_success(pos, desired)
+    return success, steps
+
+
+def _rollout_lockstep(
+    policy: PolicyLike,
+    envs: list[gym.Env],
+    adapter: GoalAdapter,
+    goals: np.ndarray,
+    n_rollouts: int,
+    deterministic: bool,
+    seed: int | None,
+    horizon: int | None,
+) -> tuple[np.ndarray, int]:
+    episodes = np.repeat(goals, n_rollouts, axis=0)
+    success = np.zeros(len(episodes), dtype=bool)
+    steps = 0
+    for start in range(0, len(episodes), len(envs)):
+        idx = list(range(start, min(start + len(envs), len(episodes))))
+        obs = []
+        for env, k in zip(envs, idx):
+            o, _ = adapter.reset_to_goal(env, episodes[k], seed=None if seed is None else seed + k)
+            obs.append(o)
+        active = np.ones(len(idx), dtype=bool)
+        t = 0
+        while active.any() and (horizon is None or t < horizon):
+            actions = predict_actions(policy, _stack(obs), deterministic)
+            for j, (env, k) in enumerate(zip(envs, idx)):
+                if not active[j]:
+                    continue
+                o, _, terminated, truncated, info = env.step(actions[j])
+                obs[j] = o
+                steps += 1
+                if _episode_success(adapter, o, info, episodes[k]):
+                    success[k] = True
+                    active[j] = False
+                elif terminated or truncated:
+                    active[j] = False
+            t += 1
+    return success, steps
+
+
+def _episode_success(adapter: GoalAdapter, obs: Any, info: dict[str, Any], goal: np.ndarray) -> bool:
+    if isinstance(obs, dict) and "achieved_goal" in obs:
+        # The adapter's own criterion (<= epsilon), the same for every env family.
+        return bool(adapter.success(obs["achieved_goal"], goal))
+    # Observation flattened by a wrapper: fall back on the env's own flag.
+    return bool(info.get("is_success", info.get("success", False)))
+
+
+class CoverageEvalCallback(BaseCallback):
+    """Evaluates coverage every ``eval_freq`` environment steps of training.
+
+    Logs ``eval/coverage`` to the SB3 logger, appends ``method,env,seed,env_steps,coverage`` rows to ``log_path``
+    (the project's shared results CSV; header written when the file is new), and keeps the latest result in
+    :attr:`last_result` (per-goal map for :func:`sb3_goalgan.plotting.plot_goal_space`) and all points in
+    :attr:`history`.
+
+    :param eval_env: evaluation env (not the training env: evaluation resets it), or a sequence of copies
+    :param eval_freq: evaluate whenever the model's ``num_timesteps`` (summed over its envs) crosses a multiple of it
+    :param n_rollouts: episodes per goal
+    :param log_path: CSV file to append to; ``None`` to skip
+    :param method: value of the ``method`` column (e.g. ``"goalgan"``, ``"uniform"``)
+    :param env_id: value of the ``env`` column; ``None`` for the eval env's id
+    :param seed: value of the ``seed`` column; ``None`` for the model's ``seed``
+    :param adapter: goal adapter; ``None`` for ``make_adapter(eval_env)``
+    :param goals: goals to evaluate; ``None`` for ``adapter.feasible_goals()``
+    :param deterministic: evaluate the deterministic policy
+    :param eval_seed: ``seed`` of :func:`evaluate_coverage` (episode resets)
+    :param eval_at_start: also evaluate before the first step (the curve's point at 0 steps)
+    :param eval_at_end: also evaluate at the end of training if the last evaluation was earlier
+    :param verbose: 1 prints each coverage
+    """
+
+    def __init__(
+        self,
+        eval_env: gym.Env | Sequence[gym.Env],
+        eval_freq: int,
+        n_rollouts: int = 1,
+        log_path: str | os.PathLike[str] | None = None,
+        method: str = "goalgan",
+        env_id: str | None = None,
+        seed: int | None = None,
+        adapter: GoalAdapter | None = None,
+        goals: np.ndarray | None = None,
+        deterministic: bool = True,
+        eval_seed: int | None = 0,
+        eval_at_start: bool = True,
+        eval_at_end: bool = True,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose=verbose)
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
+        self.eval_env = eval_env
+        first_env = eval_env[0] if isinstance(eval_env, Sequence) else eval_env
+        if adapter is None:
+            from sb3_goalgan.goals import make_adapter
+
+            adapter = make_adapter(first_env)
+        if env_id is None:
+            from sb3_goalgan.goals import env_name
+
+            env_id = env_name(first_env)
+        self.adapter = adapter
+        self.goals = adapter.feasible_goals() if goals is None else np.asarray(goals, dtype=np.float32)
+        self.eval_freq = int(eval_freq)
+        self.n_rollouts = int(n_rollouts)
+        self.log_path = None if log_path is None else os.fspath(log_path)
+        self.method = method
+        self.env_id = env_id
+        self.seed = seed
+        self.deterministic = deterministic
+        self.eval_seed = eval_seed
+        self.eval_at_start = eval_at_start
+        self.eval_at_end = eval_at_end
+        self.last_result: CoverageResult | None = None
+        self.history: list[tuple[int, float]] = []
+        self._next_eval = self.eval_freq
+        self._last_eval_step = -1
+
+    def _init_callback(self) -> None:
+        if self.seed is None:
+            self.seed = getattr(self.model, "seed", None)
+        # Resume-safe: continue from the model's current step count.
+        self._next_eval = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
+
+    def _on_training_start(self) -> None:
+        if self.eval_at_start and self.num_timesteps == 0:
+            self.evaluate()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next_eval:
+            self.evaluate()
+            while self._next_eval <= self.num_timesteps:
+                self._next_eval += self.eval_freq
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.eval_at_end and self._last_eval_step != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> CoverageResult:
+        """Run one coverage evaluation now, log it and append it to the CSV."""
+        result = evaluate_coverage(
+            self.model,
+            self.eval_env,
+            adapter=self.adapter,
+            goals=self.goals,
+            n_rollouts=self.n_rollouts,
+            deterministic=self.deterministic,
+            seed=self.eval_seed,
+        )
+        self.last_result = result
+        self._last_eval_step = self.num_timesteps
+        self.history.append((self.num_timesteps, result.coverage))
+        self.logger.record("eval/coverage", result.coverage)
+        if self.log_path is not None:
+            append_result_row(
+                self.log_path, self.method, self.env_id or "", self.seed, self.num_timesteps, result.coverage
+            )
+        if self.verbose >= 1:
+            print(f"Coverage at {self.num_timesteps} steps: {result.coverage:.3f} ({len(result.goals)} goals)")
+        return result
+
+
+def append_result_row(
+    path: str | os.PathLike[str], method: str, env: str, seed: int | None, env_steps: int, coverage: float
+) -> None:
+    """Append one ``method,env,seed,env_steps,coverage`` row, writing the header if the file is new or empty."""
+    path = os.fspath(path)
+    directory = os.path.dirname(path)
+    if directory:
+        os.makedirs(directory, exist_ok=True)
+    new = not os.path.exists(path) or os.path.getsize(path) == 0
+    with open(path, "a", newline="") as f:
+        writer = csv.writer(f)
+        if new:
+            writer.writerow(RESULTS_COLUMNS)
+        writer.writerow([method, env, "" if seed is None else seed, int(env_steps), f"{coverage:.6f}"])
+
+
+def read_results(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
+    """Rows of one or more results CSVs as dicts (``env_steps`` int, ``coverage`` and other numbers float)."""
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    rows: list[dict[str, Any]] = []
+    for path in paths:
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                rows.append(_parse_row(row))
+    return rows
+
+
+def _parse_row(row: dict[str, str]) -> dict[str, Any]:
+    parsed: dict[str, Any] = {}
+    for key, value in row.items():
+        if key in ("method", "env", "seed"):
+            parsed[key] = value
+        elif key == "env_steps":
+            parsed[key] = int(float(value))
+        else:
+            try:
+                parsed[key] = float(value)
+            except (TypeError, ValueError):
+                parsed[key] = value
+    return parsed
+
+
+__all__ = [
+    "CoverageResult",
+    "CoverageEvalCallback",
+    "evaluate_coverage",
+    "predict_actions",
+    "episode_horizon",
+    "append_result_row",
+    "read_results",
+    "RESULTS_COLUMNS",
+]

@@ -1,0 +1,112 @@
+"""Coverage evaluation (Goal GAN's metric) and the SB3 callback that logs it."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+
+from sb3_goalgan.goals import CoverageEvalCallback, evaluate_coverage, make_adapter
+from sb3_goalgan.goals.coverage import RESULTS_COLUMNS, read_results
+
+
+def straight_line(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """Point mass: full-speed step towards the goal (max_step = 0.2)."""
+    return np.clip((obs["desired_goal"] - obs["achieved_goal"]) / 0.2, -1.0, 1.0)
+
+
+def pd_controller(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """PointMaze ball (observation = x, y, vx, vy): damped push towards the goal."""
+    o = obs["observation"]
+    return np.clip(10.0 * (obs["desired_goal"] - o[:, :2]) - o[:, 2:], -1.0, 1.0)
+
+
+class RandomPolicy:
+    def __init__(self, dim: int, seed: int = 0) -> None:
+        self.dim = dim
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=(len(obs["observation"]), self.dim))
+
+
+@pytest.mark.parametrize("n_dims", [2, 4])
+def test_point_mass_coverage(n_dims: int) -> None:
+    env = gym.make(f"sb3_goalgan/PointMass{n_dims}D-v0")
+    result = evaluate_coverage(straight_line, env)
+    assert result.coverage == 1.0
+    assert result.per_goal.shape == (len(result.goals),) and len(result.goals) == 105
+    assert 0 < result.env_steps < len(result.goals) * 100
+    random = evaluate_coverage(RandomPolicy(n_dims), env)
+    assert random.coverage < 0.5
+
+
+def test_point_mass_fast_path_matches_sequential() -> None:
+    env = gym.make("sb3_goalgan/PointMass3D-v0")
+
+    def slow_line(obs: dict[str, np.ndarray]) -> np.ndarray:  # deterministic but imperfect: reaches 2 in 100 steps
+        return 0.1 * straight_line(obs)
+
+    fast = evaluate_coverage(slow_line, env, n_rollouts=2)
+    slow = evaluate_coverage(slow_line, env, n_rollouts=2, batched=False)
+    assert 0.0 < fast.coverage < 1.0
+    np.testing.assert_array_equal(fast.per_goal, slow.per_goal)
+    assert fast.env_steps == slow.env_steps
+
+
+def test_infeasible_goals_are_not_covered() -> None:
+    env = gym.make("sb3_goalgan/PointMass2D-v0")
+    result = evaluate_coverage(straight_line, env, goals=np.array([[0.0, 4.0], [3.0, 0.0], [-4.0, 4.0]]))
+    np.testing.assert_array_equal(result.per_goal, [1.0, 0.0, 0.0])
+
+
+def test_point_maze_open_coverage() -> None:
+    env = gym.make("PointMaze_Open-v3")
+    adapter = make_adapter(env, start_cell="first_free")
+    goals = adapter.feasible_goals()[::8]  # 30 goals spread over the 15 cells: keeps the test fast
+    result = evaluate_coverage(pd_controller, env, adapter=adapter, goals=goals, max_steps=150)
+    assert result.coverage == 1.0
+    random = evaluate_coverage(RandomPolicy(2), env, adapter=adapter, goals=goals, max_steps=100)
+    assert random.coverage < 0.5
+
+
+def test_lockstep_envs_match_single_env() -> None:
+    adapter = make_adapter(gym.make("PointMaze_UMaze-v3"), start_cell="first_free")
+    goals = adapter.feasible_goals()[::10]
+    single = evaluate_coverage(pd_controller, gym.make("PointMaze_UMaze-v3"), adapter, goals, max_steps=60)
+    envs = [gym.make("PointMaze_UMaze-v3") for _ in range(4)]
+    batch = evaluate_coverage(pd_controller, envs, adapter, goals, max_steps=60)
+    np.testing.assert_array_equal(single.per_goal, batch.per_goal)
+    assert 0.0 < single.coverage < 1.0  # the straight-line controller can't turn the U's corner
+
+
+def test_sb3_model_and_callback(tmp_path) -> None:
+    env = gym.make("sb3_goalgan/PointMass2D-v0")
+    model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=3, device="cpu")
+    result = evaluate_coverage(model, gym.make("sb3_goalgan/PointMass2D-v0"))
+    assert 0.0 <= result.coverage <= 1.0
+
+    log_path = tmp_path / "results" / "coverage.csv"
+    callback = CoverageEvalCallback(
+        gym.make("sb3_goalgan/PointMass2D-v0"), eval_freq=64, log_path=log_path, method="test"
+    )
+    model.learn(total_timesteps=128, callback=callback)
+    with open(log_path, newline="") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == RESULTS_COLUMNS
+    parsed = read_results(log_path)
+    assert [r["env_steps"] for r in parsed] == [0, 64, 128]
+    assert {r["method"] for r in parsed} == {"test"}
+    assert {r["env"] for r in parsed} == {"sb3_goalgan/PointMass2D-v0"}
+    assert {r["seed"] for r in parsed} == {"3"}
+    assert callback.last_result is not None and len(callback.history) == 3
+
+    # A second run appends rows without repeating the header, and records to the model's logger.
+    callback2 = CoverageEvalCallback(gym.make("sb3_goalgan/PointMass2D-v0"), eval_freq=1000, log_path=log_path)
+    callback2.init_callback(model)
+    result2 = callback2.evaluate()
+    assert len(read_results(log_path)) == 4
+    assert model.logger.name_to_value["eval/coverage"] == pytest.approx(result2.coverage)
