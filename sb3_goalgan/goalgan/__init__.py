@@ -1,0 +1,15 @@
+from sb3_goalgan.goalgan.callback import METHODS, GoalGANCallback
+from sb3_goalgan.goalgan.gan import GoalGAN
+from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
+from sb3_goalgan.goalgan.labels import difficulty_labels, goid_labels
+from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
+
+__all__ = [
+    "METHODS",
+    "GoalBuffer",
+    "GoalCurriculumWrapper",
+    "GoalGAN",
+    "GoalGANCallback",
+    "difficulty_labels",
+    "goid_labels",
+]

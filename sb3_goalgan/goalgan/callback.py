@@ -1,0 +1,378 @@
+"""Goal GAN curriculum as an SB3 callback (Florensa et al., ICML 2018, Algorithm 1).
+
+Every outer iteration (``steps_per_iteration`` env steps of the learner):
+
+1. label the goals of the current set as GOID or not, from the training episodes that targeted them
+   and/or from ``n_rollouts`` extra evaluation rollouts per goal (counted as env steps);
+2. train the GAN on the labelled goals (skipped, and logged, when no goal is GOID: normal early and late);
+3. add GOID goals to the goal buffer (de-duplicated by ``coll_eps``);
+4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds) and 1/3 from the
+   buffer, and push it to every env copy with ``env_method("set_goals", ...)``.
+
+The baselines run through the same loop, chosen by ``method``:
+
+- ``goalgan``: the above;
+- ``fit_all``: the GAN trained on every attempted goal, without GOID labels (the paper's ablation);
+- ``uniform``: goals uniform over the goal-space box; ``uniform_feasible``: uniform over feasible goals;
+- ``uniform_l2``: uniform goals with the reward ``-||achieved - desired||`` every step;
+- ``oracle``: rejection sampling: uniform feasible goals kept when their estimated success is GOID,
+  with the env steps of that estimation counted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_goalgan.goalgan.gan import GoalGAN
+from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
+from sb3_goalgan.goalgan.labels import check_success_bounds, difficulty_labels, goid_labels, success_per_goal
+from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
+from sb3_goalgan.goals.coverage import evaluate_coverage
+
+METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
+LABEL_SOURCES = ("rollouts", "episodes", "both")
+_GAN_METHODS = ("goalgan", "fit_all")
+
+
+class GoalGANCallback(BaseCallback):
+    """Automatic goal curriculum for any SB3 learner whose env copies are wrapped in
+    :class:`~sb3_goalgan.goalgan.wrapper.GoalCurriculumWrapper`.
+
+    :param method: one of :data:`METHODS` (Goal GAN or a baseline of the paper)
+    :param n_goals: size of the goal set pushed each outer iteration
+    :param steps_per_iteration: learner env steps per outer iteration
+    :param r_min: lower success bound of a GOID goal (paper: 0.1)
+    :param r_max: upper success bound of a GOID goal (paper: 0.9)
+    :param n_rollouts: extra labelling rollouts per goal (0: label from training episodes only)
+    :param label_source: ``"rollouts"``, ``"episodes"`` or ``"both"`` (pooled outcomes)
+    :param gan_iterations: GAN minibatch steps per outer iteration (original code: 200-300)
+    :param init_gan_iterations: GAN steps of the initial fit to goals the untrained policy reaches
+    :param init_episodes: episodes of the untrained policy whose achieved goals initialise the GAN
+    :param buffer_fraction: share of each goal set replayed from the goal buffer (paper: 1/3)
+    :param coll_eps: a goal joins the buffer only if farther than this from every stored goal
+    :param goal_noise_std: std of Gaussian noise added to generated goals, in units of the goal-space
+        half-width per dimension (the GAN's normalised space)
+    :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
+        ``n_goals`` candidates per outer iteration
+    :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
+        an env id, or None to build one from the training env's spec
+    :param label_deterministic: whether labelling rollouts use the deterministic policy (the original code
+        labels with the stochastic training policy)
+    :param gan_kwargs: passed to :class:`~sb3_goalgan.goalgan.gan.GoalGAN` (noise_dim, hidden sizes, a, b, c,
+        lr, batch_size)
+    :param adapter_kwargs: passed to the label env's adapter (e.g. a fixed start)
+    :param seed: seeds the GAN, the buffer and the goal sampling
+    :param verbose: 1 prints one line per outer iteration
+    """
+
+    def __init__(
+        self,
+        method: str = "goalgan",
+        n_goals: int = 300,
+        steps_per_iteration: int = 10_000,
+        r_min: float = 0.1,
+        r_max: float = 0.9,
+        n_rollouts: int = 3,
+        label_source: str = "rollouts",
+        gan_iterations: int = 200,
+        init_gan_iterations: int = 500,
+        init_episodes: int = 10,
+        buffer_fraction: float = 1.0 / 3.0,
+        coll_eps: float = 0.3,
+        goal_noise_std: float = 0.05,
+        oracle_max_batches: int = 5,
+        label_env: gym.Env | str | None = None,
+        label_deterministic: bool = False,
+        gan_kwargs: dict[str, Any] | None = None,
+        adapter_kwargs: dict[str, Any] | None = None,
+        seed: int | None = None,
+        verbose: int = 0,
+    ):
+        super().__init__(verbose)
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+        if label_source not in LABEL_SOURCES:
+            raise ValueError(f"unknown label_source {label_source!r}; choose one of {LABEL_SOURCES}")
+        check_success_bounds(r_min, r_max)
+        if label_source in ("rollouts", "both") and n_rollouts < 1 and method != "uniform":
+            raise ValueError(f"label_source={label_source!r} needs n_rollouts >= 1")
+        if method == "oracle" and n_rollouts < 1:
+            raise ValueError("the oracle estimates success with rollouts: it needs n_rollouts >= 1")
+        if not 0.0 <= buffer_fraction < 1.0:
+            raise ValueError(f"buffer_fraction must be in [0, 1), got {buffer_fraction}")
+        if n_goals < 1 or steps_per_iteration < 1:
+            raise ValueError("n_goals and steps_per_iteration must be >= 1")
+        self.method = method
+        self.n_goals = n_goals
+        self.steps_per_iteration = steps_per_iteration
+        self.r_min, self.r_max = r_min, r_max
+        self.n_rollouts = n_rollouts
+        self.label_source = label_source
+        self.gan_iterations = gan_iterations
+        self.init_gan_iterations = init_gan_iterations
+        self.init_episodes = init_episodes
+        self.buffer_fraction = buffer_fraction
+        self.coll_eps = coll_eps
+        self.goal_noise_std = goal_noise_std
+        self.oracle_max_batches = oracle_max_batches
+        self.label_deterministic = label_deterministic
+        self.gan_kwargs = gan_kwargs or {}
+        self.adapter_kwargs = adapter_kwargs or {}
+        self.seed = seed
+        self._label_env_arg = label_env
+
+        self.rng = np.random.default_rng(seed)
+        self.gan: GoalGAN | None = None
+        self.buffer: GoalBuffer | None = None
+        self.label_env: GoalCurriculumWrapper | None = None
+        self.goals: np.ndarray | None = None
+        self.iteration = 0
+        self.curriculum_env_steps = 0  # labelling, initialisation and oracle rollouts
+        self.curriculum_seconds = 0.0  # wall time spent in labelling and GAN training
+        self._last_iteration_step = 0
+        self._pending_state: dict[str, Any] | None = None
+        self.last_labels: np.ndarray | None = None  # difficulty labels of the last labelled set (for plots)
+        self.last_labelled_goals: np.ndarray | None = None
+
+    # -- set-up -----------------------------------------------------------------------------------------------
+    def _make_label_env(self) -> GoalCurriculumWrapper:
+        env = self._label_env_arg
+        if env is None:
+            spec = self.training_env.get_attr("spec", indices=[0])[0]
+            if spec is None:
+                raise ValueError("the training env has no spec: pass label_env to GoalGANCallback")
+            # The spec lists the wrappers applied after gym.make (SB3's Monitor, ours), which gymnasium cannot
+            # re-create: rebuild the registered env alone.
+            env = gym.make(dataclasses.replace(spec, additional_wrappers=()))
+        elif isinstance(env, str):
+            env = gym.make(env)
+        if not isinstance(env, GoalCurriculumWrapper):
+            env = GoalCurriculumWrapper(env, adapter_kwargs=self.adapter_kwargs)
+        return env
+
+    def _init_callback(self) -> None:
+        if not self.training_env.env_is_wrapped(GoalCurriculumWrapper)[0]:
+            raise ValueError(
+                "GoalGANCallback needs every training env wrapped in GoalCurriculumWrapper "
+                "(e.g. make_vec_env(..., wrapper_class=GoalCurriculumWrapper))"
+            )
+        # learn() may be called several times (chunked training, resumed runs): set up once.
+        if self.label_env is None:
+            self.label_env = self._make_label_env()
+            if self.seed is not None:
+                self.label_env.reset(seed=self.seed)
+        adapter = self.adapter = self.label_env.adapter
+        if self.method in _GAN_METHODS and self.gan is None:
+            self.gan = GoalGAN(adapter.goal_low, adapter.goal_high, seed=self.seed, **self.gan_kwargs)
+        if self.buffer is None:
+            self.buffer = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
+        if self._pending_state is not None:
+            self._apply_state(self._pending_state)
+            self._pending_state = None
+        self.training_env.env_method("set_reward_type", "l2" if self.method == "uniform_l2" else "env")
+
+    def _on_training_start(self) -> None:
+        self._last_iteration_step = self.num_timesteps
+        if self.goals is None:
+            start = time.perf_counter()
+            if self.method in _GAN_METHODS:
+                assert self.gan is not None
+                achieved = self._achieved_goals_of_current_policy(self.init_episodes)
+                self.gan.pretrain(achieved, self.init_gan_iterations)
+            self.goals = self._next_goals()
+            self.curriculum_seconds += time.perf_counter() - start
+        self._push_goals()
+
+    # -- the outer iteration ----------------------------------------------------------------------------------
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        # At a rollout's end the learner is between collection and update: a safe point for new goals.
+        if self.num_timesteps - self._last_iteration_step >= self.steps_per_iteration:
+            self._last_iteration_step = self.num_timesteps
+            self.outer_iteration()
+
+    def outer_iteration(self) -> None:
+        """Label the current goals, train the GAN, sample and push the next goal set."""
+        assert self.goals is not None and self.buffer is not None
+        start = time.perf_counter()
+        records = self.training_env.env_method("pop_episode_records")
+        success = self._estimate_success(self.goals, records)
+        attempted = ~np.isnan(success)
+        goals, success = self.goals[attempted], success[attempted]
+        self.last_labelled_goals = goals
+        self.last_labels = difficulty_labels(success, self.r_min, self.r_max) if len(goals) else np.zeros(0, int)
+        labels = goid_labels(success, self.r_min, self.r_max) if len(goals) else np.zeros(0, np.float32)
+        goid_fraction = float(labels.mean()) if len(labels) else 0.0
+
+        losses = {"d_loss": np.nan, "g_loss": np.nan}
+        if self.method in _GAN_METHODS:
+            assert self.gan is not None
+            positive = labels if self.method == "goalgan" else np.ones_like(labels)
+            if positive.sum() > 0:
+                losses = self.gan.train(goals, positive, self.gan_iterations)
+                self.buffer.add(goals[positive > 0])
+            else:
+                self.logger.record("curriculum/gan_skipped", 1)
+                if self.verbose:
+                    print(f"[GoalGAN] iteration {self.iteration}: no GOID goal, GAN update skipped")
+        self.goals = self._next_goals()
+        self._push_goals()
+        self.iteration += 1
+        self.curriculum_seconds += time.perf_counter() - start
+
+        self.logger.record("curriculum/iteration", self.iteration)
+        self.logger.record("curriculum/goid_fraction", goid_fraction)
+        self.logger.record("curriculum/n_goals", len(self.goals))
+        self.logger.record("curriculum/n_labelled", len(labels))
+        self.logger.record("curriculum/buffer_size", len(self.buffer))
+        self.logger.record("curriculum/gan_d_loss", losses["d_loss"])
+        self.logger.record("curriculum/gan_g_loss", losses["g_loss"])
+        self.logger.record("curriculum/label_env_steps", self.curriculum_env_steps)
+        self.logger.record("curriculum/total_env_steps", self.total_env_steps)
+        self.logger.record("curriculum/overhead_seconds", self.curriculum_seconds)
+        if self.verbose:
+            print(
+                f"[GoalGAN] it {self.iteration} steps {self.total_env_steps} goid {goid_fraction:.2f} "
+                f"buffer {len(self.buffer)} d_loss {losses['d_loss']:.3f}"
+            )
+
+    @property
+    def total_env_steps(self) -> int:
+        """Learner env steps plus the curriculum's own rollouts: the budget the paper's curves count."""
+        return int(self.num_timesteps + self.curriculum_env_steps)
+
+    # -- pieces ------------------------------------------------------------------------------------------------
+    def _rollout_success(self, goals: np.ndarray) -> np.ndarray:
+        assert self.label_env is not None
+        # The wrapper's own goal bookkeeping (and terminate-on-success) must not interfere: roll out the inner env.
+        result = evaluate_coverage(
+            self.model,
+            self.label_env.env,
+            goals=goals,
+            n_rollouts=self.n_rollouts,
+            deterministic=self.label_deterministic,
+            seed=int(self.rng.integers(2**31)),
+        )
+        self.curriculum_env_steps += int(result.env_steps)
+        return np.asarray(result.per_goal, dtype=np.float64)
+
+    def _estimate_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
+        """Success rate per goal (NaN where nothing is known), pooled over the chosen label sources."""
+        n = len(goals)
+        wins = np.zeros(n)
+        tries = np.zeros(n)
+        if self.label_source in ("episodes", "both"):
+            ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
+            ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
+            valid = (ids >= 0) & (ids < n)
+            rate, counts = success_per_goal(ids[valid], ok[valid], n)
+            wins += np.nan_to_num(rate) * counts
+            tries += counts
+        if self.label_source in ("rollouts", "both") and self.method != "uniform":
+            wins += self._rollout_success(goals) * self.n_rollouts
+            tries += self.n_rollouts
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(tries > 0, wins / np.maximum(tries, 1), np.nan)
+
+    def _achieved_goals_of_current_policy(self, n_episodes: int) -> np.ndarray:
+        """Every achieved goal along ``n_episodes`` rollouts of the current policy towards the env's goals."""
+        assert self.label_env is not None
+        env = self.label_env
+        env.set_goals(None)
+        achieved = []
+        for _ in range(n_episodes):
+            obs, _ = env.reset(seed=int(self.rng.integers(2**31)))
+            done = False
+            while not done:
+                achieved.append(np.array(obs["achieved_goal"], dtype=np.float32))
+                action, _ = self.model.predict(obs, deterministic=False)
+                obs, _, terminated, truncated, _ = env.step(action)
+                self.curriculum_env_steps += 1
+                done = terminated or truncated
+            achieved.append(np.array(obs["achieved_goal"], dtype=np.float32))
+        env.pop_episode_records()
+        return np.stack(achieved)
+
+    def _next_goals(self) -> np.ndarray:
+        adapter = self.adapter
+        if self.method in ("uniform", "uniform_l2"):
+            return adapter.sample_uniform(self.rng, self.n_goals)
+        if self.method == "uniform_feasible":
+            return adapter.sample_feasible(self.rng, self.n_goals)
+        if self.method == "oracle":
+            return self._oracle_goals()
+        assert self.gan is not None and self.buffer is not None
+        n_old = min(int(round(self.buffer_fraction * self.n_goals)), len(self.buffer))
+        new = self.gan.sample(self.n_goals - n_old)
+        if self.goal_noise_std > 0:
+            half_width = 0.5 * (adapter.goal_high - adapter.goal_low)
+            new = new + self.rng.normal(size=new.shape).astype(np.float32) * self.goal_noise_std * half_width
+        goals = np.concatenate([new, self.buffer.sample(n_old)])
+        return np.clip(goals, adapter.goal_low, adapter.goal_high).astype(np.float32)
+
+    def _oracle_goals(self) -> np.ndarray:
+        kept: list[np.ndarray] = []
+        candidates = None
+        for _ in range(self.oracle_max_batches):
+            candidates = self.adapter.sample_feasible(self.rng, self.n_goals)
+            success = self._rollout_success(candidates)
+            kept.append(candidates[(success >= self.r_min) & (success <= self.r_max)])
+            if sum(len(k) for k in kept) >= self.n_goals:
+                break
+        goals = np.concatenate(kept)
+        if len(goals) == 0:  # nothing of intermediate difficulty found: train on the last candidates
+            assert candidates is not None
+            return candidates
+        return goals[: self.n_goals]
+
+    def _push_goals(self) -> None:
+        self.training_env.env_method("set_goals", self.goals)
+
+    # -- persistence --------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything a resumed run needs to continue the same curriculum."""
+        return {
+            "method": self.method,
+            "gan": None if self.gan is None else self.gan.state_dict(),
+            "buffer": None if self.buffer is None else self.buffer.state_dict(),
+            "goals": self.goals,
+            "rng": self.rng.bit_generator.state,
+            "iteration": self.iteration,
+            "curriculum_env_steps": self.curriculum_env_steps,
+            "curriculum_seconds": self.curriculum_seconds,
+        }
+
+    def _apply_state(self, state: dict[str, Any]) -> None:
+        if state["method"] != self.method:
+            raise ValueError(f"saved curriculum is {state['method']!r}, this callback is {self.method!r}")
+        if state["gan"] is not None:
+            assert self.gan is not None
+            self.gan.load_state_dict(state["gan"])
+        if state["buffer"] is not None:
+            assert self.buffer is not None
+            self.buffer.load_state_dict(state["buffer"])
+        self.goals = None if state["goals"] is None else np.asarray(state["goals"], dtype=np.float32)
+        self.rng.bit_generator.state = state["rng"]
+        self.iteration = state["iteration"]
+        self.curriculum_env_steps = state["curriculum_env_steps"]
+        self.curriculum_seconds = state["curriculum_seconds"]
+
+    def save(self, path: str) -> None:
+        th.save(self.state_dict(), path)
+
+    def load(self, path: str) -> None:
+        """Load a saved curriculum; applied now if the callback is set up, else when training starts."""
+        state = th.load(path, weights_only=False)
+        if self.gan is None and self.method in _GAN_METHODS or self.buffer is None:
+            self._pending_state = state
+        else:
+            self._apply_state(state)

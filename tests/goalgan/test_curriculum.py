@@ -1,0 +1,132 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.env_util import make_vec_env
+
+import sb3_goalgan.envs  # noqa: F401
+from sb3_goalgan.goalgan import GoalCurriculumWrapper, GoalGANCallback
+from sb3_goalgan.goalgan.experiment import run_curriculum
+
+th.set_num_threads(1)
+PM2 = "sb3_goalgan/PointMass2D-v0"
+
+
+def test_wrapper_resets_to_pushed_goals_and_records_outcomes():
+    env = GoalCurriculumWrapper(gym.make(PM2))
+    obs, _ = env.reset(seed=0)  # no goals pushed: the env's own goal passes through
+    goals = np.array([[0.5, 1.0], [-0.5, -2.0], [0.9, 4.0]], dtype=np.float32)
+    env.set_goals(goals)
+    seen = set()
+    for _ in range(30):
+        obs, _ = env.reset()
+        match = np.flatnonzero(np.all(np.isclose(goals, obs["desired_goal"]), axis=1))
+        assert len(match) == 1
+        seen.add(int(match[0]))
+        done = False
+        while not done:  # a straight-line controller reaches every goal
+            action = np.clip((obs["desired_goal"] - obs["achieved_goal"]) / 0.2, -1, 1)
+            obs, reward, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        assert terminated and info["is_success"] == 1.0
+    assert seen == {0, 1, 2}
+    records = env.pop_episode_records()
+    assert records["success"].all() and len(records["goal_id"]) == 30
+    np.testing.assert_allclose(records["goal"], goals[records["goal_id"]])
+    assert len(env.pop_episode_records()["goal_id"]) == 0
+
+
+def test_wrapper_records_failures_and_l2_reward():
+    env = GoalCurriculumWrapper(gym.make(PM2), reward_type="l2")
+    env.set_goals(np.array([[0.0, 4.0]], dtype=np.float32))
+    obs, _ = env.reset(seed=1)
+    _, reward, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert reward == pytest.approx(-4.0, abs=1e-5)
+    rewards = env.compute_reward(np.zeros((3, 2)), np.array([[3.0, 4.0]] * 3), {})
+    np.testing.assert_allclose(rewards, -5.0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        done = terminated or truncated
+    assert truncated and info["is_success"] == 0.0
+    assert not env.pop_episode_records()["success"].any()
+
+
+def test_wrapper_passes_env_checkers_and_rejects_bad_input():
+    env = GoalCurriculumWrapper(gym.make(PM2))
+    env.set_goals(np.array([[0.5, 0.5]], dtype=np.float32))
+    sb3_check_env(env, warn=False)
+    with pytest.raises(ValueError, match="shape"):
+        env.set_goals(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="reward_type"):
+        GoalCurriculumWrapper(gym.make(PM2), reward_type="dense")
+
+
+def test_callback_bad_input_and_unwrapped_env():
+    with pytest.raises(ValueError, match="unknown method"):
+        GoalGANCallback(method="nope")
+    with pytest.raises(ValueError, match="R_min"):
+        GoalGANCallback(r_min=0.9, r_max=0.1)
+    with pytest.raises(ValueError, match="label_source"):
+        GoalGANCallback(label_source="magic")
+    env = make_vec_env(PM2, n_envs=1)
+    model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
+    with pytest.raises(ValueError, match="GoalCurriculumWrapper"):
+        model.learn(64, callback=GoalGANCallback())
+
+
+@pytest.mark.parametrize("method", ["goalgan", "fit_all", "uniform", "uniform_l2", "oracle"])
+def test_every_method_runs_with_two_envs(method):
+    env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
+    cb = GoalGANCallback(method=method, n_goals=20, steps_per_iteration=256, n_rollouts=1, gan_iterations=10,
+                         init_gan_iterations=10, init_episodes=2, seed=0)
+    model.learn(1024, callback=cb)
+    assert cb.iteration >= 2
+    goals = np.concatenate([g for g in env.get_attr("goals")])
+    assert goals.shape[1] == 2
+    np.testing.assert_array_equal(env.get_attr("goals")[0], env.get_attr("goals")[1])
+    assert cb.curriculum_env_steps > 0 or method in ("uniform", "uniform_l2")
+    assert env.get_attr("reward_type")[0] == ("l2" if method == "uniform_l2" else "env")
+    if method in ("uniform", "uniform_l2"):  # goals cover the whole box, feasible or not
+        assert np.abs(goals[:, 0]).max() > 1.0
+
+
+def test_curriculum_state_round_trips(tmp_path):
+    env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
+    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
+                         init_episodes=1, seed=0)
+    model.learn(512, callback=cb)
+    cb.save(tmp_path / "curriculum.pt")
+    resumed = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, seed=123)
+    resumed.load(tmp_path / "curriculum.pt")
+    model2 = PPO("MultiInputPolicy", make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper), n_steps=128)
+    resumed.init_callback(model2)
+    assert resumed.iteration == cb.iteration and len(resumed.buffer) == len(cb.buffer)
+    np.testing.assert_array_equal(resumed.goals, cb.goals)
+    np.testing.assert_array_equal(resumed.gan.sample(5), cb.gan.sample(5))
+    for a, b in zip(resumed.gan.discriminator.parameters(), cb.gan.discriminator.parameters()):
+        assert th.equal(a, b)
+    assert resumed.gan.generator_optimizer.state_dict()["state"].keys() == cb.gan.generator_optimizer.state_dict()[
+        "state"].keys()
+    with pytest.raises(ValueError, match="saved curriculum"):
+        other = GoalGANCallback(method="uniform")
+        other.load(tmp_path / "curriculum.pt")
+        other.init_callback(model2)
+
+
+def test_tiny_curriculum_raises_coverage():
+    """Goal GAN with PPO on the 2-D point mass: coverage of the feasible grid rises from near zero."""
+    run = run_curriculum(
+        PM2, method="goalgan", learner="ppo", seed=0, total_env_steps=40_000, eval_every=40_000,
+        callback_kwargs=dict(n_goals=50, steps_per_iteration=4096, n_rollouts=1, gan_iterations=100,
+                             init_gan_iterations=200, init_episodes=5),
+        learner_kwargs=dict(n_steps=1024, batch_size=256),
+    )
+    before, after = run.rows[0]["coverage"], run.rows[-1]["coverage"]
+    assert before < 0.2
+    assert after > before + 0.3
+    assert run.curriculum_env_steps > 0 and run.rows[-1]["env_steps"] >= 40_000
