@@ -1,0 +1,271 @@
+"""Figures for Goal GAN experiments (Florensa et al., ICML 2018): goal-space maps (Fig. 2-style) and learning curves.
+
+Figures are built on :class:`matplotlib.figure.Figure` with an Agg canvas rather than through ``pyplot``, so the
+module never changes the global backend and works headless (training jobs, CI).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
+
+from sb3_goalgan.goals.base import GoalAdapter
+from sb3_goalgan.goals.coverage import CoverageResult, read_results
+
+#: Goal labels of Goal GAN's GOID criterion (Sec. 4.1): 0 too easy (success > R_max), 1 GOID, 2 too hard (< R_min).
+LABEL_NAMES = ("too easy", "GOID", "too hard")
+LABEL_COLORS = ("tab:blue", "tab:orange", "tab:red")
+_LABEL_ALIASES = {
+    "too easy": 0,
+    "too_easy": 0,
+    "easy": 0,
+    "goid": 1,
+    "good": 1,
+    "intermediate": 1,
+    "too hard": 2,
+    "too_hard": 2,
+    "hard": 2,
+}
+
+METRIC_LABELS = {"coverage": "coverage (fraction of feasible grid goals reached)"}
+
+
+def new_axes(figsize: tuple[float, float] = (6.0, 5.0)) -> Axes:
+    """A fresh axis on an Agg-backed figure (``ax.figure.savefig`` works without pyplot)."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig.add_subplot()
+
+
+def _label_indices(labels: Sequence[Any] | np.ndarray) -> np.ndarray:
+    labels = np.asarray(labels)
+    if labels.dtype.kind in "iub":
+        idx = labels.astype(int)
+    else:
+        try:
+            idx = np.array([_LABEL_ALIASES[str(label).strip().lower()] for label in labels], dtype=int)
+        except KeyError as err:
+            raise ValueError(
+                f"unknown goal label {err.args[0]!r}; use 0/1/2 or one of {sorted(_LABEL_ALIASES)}"
+            ) from err
+    if idx.size and (idx.min() < 0 or idx.max() > 2):
+        raise ValueError("integer labels must be 0 (too easy), 1 (GOID) or 2 (too hard)")
+    return idx
+
+
+def _project(points: np.ndarray) -> np.ndarray:
+    """First two coordinates (a zero second coordinate for 1-D goals)."""
+    points = np.asarray(points, dtype=np.float64)
+    points = points.reshape(len(points), -1)
+    if points.shape[1] == 1:
+        return np.concatenate([points, np.zeros_like(points)], axis=1)
+    return points[:, :2]
+
+
+def _grid_step(values: np.ndarray) -> float:
+    unique = np.unique(np.round(values, 6))
+    diffs = np.diff(unique)
+    return float(diffs.min()) if len(diffs) else 1.0
+
+
+def plot_goal_space(
+    adapter: GoalAdapter,
+    coverage_result: CoverageResult | None = None,
+    goals: np.ndarray | None = None,
+    labels: Sequence[Any] | np.ndarray | None = None,
+    ax: Axes | None = None,
+    title: str | None = None,
+    out: str | os.PathLike[str] | None = None,
+) -> Axes:
+    """The Goal GAN goal-space figure: walls / feasible region, coverage map, and current goals by label.
+
+    Goal spaces with more than two dimensions (N-dim point mass, Fetch's x, y, z) are projected on their first
+    two axes; coverage cells that collapse onto the same projected point show their mean success.
+
+    :param adapter: draws the env's walls or feasible region and gives the axis limits
+    :param coverage_result: per-goal success on the coverage grid, drawn as a heat map (white 0 -> green 1)
+    :param goals: current training goals, shape ``(n, goal_dim)``, drawn as dots
+    :param labels: one per goal: ``0``/``1``/``2`` or ``"too easy"``/``"GOID"``/``"too hard"`` (GOID criterion,
+        Sec. 4.1); ``None`` draws all goals in one colour
+    :param ax: axis to draw on; ``None`` for a new figure
+    :param title: axis title; ``None`` for a default naming the projection if any
+    :param out: save the figure there (format from the extension)
+    :return: the axis
+    """
+    ax = ax if ax is not None else new_axes()
+    adapter.draw(ax)
+
+    if coverage_result is not None and len(coverage_result.goals):
+        xy = _project(coverage_result.goals)
+        # Average goals that share a projected position (extra dims of the point mass, z of Fetch).
+        keys, inverse = np.unique(np.round(xy, 6), axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        success = np.bincount(inverse, weights=coverage_result.per_goal) / np.bincount(inverse)
+        wx, wy = _grid_step(keys[:, 0]), _grid_step(keys[:, 1])
+        if adapter.goal_dim == 1:
+            wy = wx
+        cells = [Rectangle((x - wx / 2, y - wy / 2), wx, wy) for x, y in keys]
+        collection = PatchCollection(cells, cmap="Greens", edgecolor="none", alpha=0.85, zorder=1)
+        collection.set_array(success)
+        collection.set_clim(0.0, 1.0)
+        ax.add_collection(collection)
+        cbar = ax.figure.colorbar(collection, ax=ax, shrink=0.8)
+        cbar.set_label(f"success rate (coverage {coverage_result.coverage:.2f})")
+
+    if goals is not None and len(goals):
+        xy = _project(goals)
+        if labels is None:
+            ax.scatter(xy[:, 0], xy[:, 1], s=8, color="tab:purple", label="goals", zorder=3)
+        else:
+            idx = _label_indices(labels)
+            if len(idx) != len(xy):
+                raise ValueError(f"got {len(idx)} labels for {len(xy)} goals")
+            for k, (name, color) in enumerate(zip(LABEL_NAMES, LABEL_COLORS)):
+                mask = idx == k
+                ax.scatter(xy[mask, 0], xy[mask, 1], s=8, color=color, label=f"{name} ({mask.sum()})", zorder=3)
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+
+    if title is None:
+        title = "Goal space"
+        if adapter.goal_dim > 2:
+            title += f" (projection on dims 0, 1 of {adapter.goal_dim})"
+    ax.set_title(title)
+    ax.set_xlabel("goal dim 0" if adapter.goal_dim != 2 else "x")
+    ax.set_ylabel("goal dim 1" if adapter.goal_dim != 2 else "y")
+    if out is not None:
+        ax.figure.savefig(out, dpi=120)
+    return ax
+
+
+def _load_rows(sources: Any) -> list[dict[str, Any]]:
+    if isinstance(sources, (str, os.PathLike)):
+        return read_results(sources)
+    sources = list(sources)
+    if sources and isinstance(sources[0], Mapping):
+        return [dict(row) for row in sources]
+    return read_results(sources)
+
+
+def _mean_band(curves: list[tuple[np.ndarray, np.ndarray]], band: str) -> tuple[np.ndarray, ...]:
+    """Mean and band of per-seed curves, interpolated onto the union of their steps within the common range."""
+    if len(curves) == 1:
+        x, y = curves[0]
+        return x, y, y, y
+    lo = max(x.min() for x, _ in curves)
+    hi = min(x.max() for x, _ in curves)
+    grid = np.unique(np.concatenate([x for x, _ in curves]))
+    grid = grid[(grid >= lo) & (grid <= hi)]
+    if len(grid) == 0:  # seeds' step ranges do not overlap: fall back to the union
+        grid = np.unique(np.concatenate([x for x, _ in curves]))
+    ys = np.stack([np.interp(grid, x, y) for x, y in curves])
+    mean = ys.mean(axis=0)
+    if band == "minmax":
+        return grid, mean, ys.min(axis=0), ys.max(axis=0)
+    spread = ys.std(axis=0, ddof=1)
+    if band == "sem":
+        spread = spread / np.sqrt(len(curves))
+    elif band != "std":
+        raise ValueError(f"band must be 'std', 'sem' or 'minmax', got {band!r}")
+    return grid, mean, mean - spread, mean + spread
+
+
+def plot_curves(
+    sources: str | os.PathLike[str] | Iterable[str | os.PathLike[str]] | Iterable[Mapping[str, Any]],
+    metric: str = "coverage",
+    out: str | os.PathLike[str] | None = None,
+    ax: Axes | None = None,
+    env: str | None = None,
+    reference: Mapping[str, float] | None = None,
+    band: str = "std",
+    title: str | None = None,
+) -> Axes:
+    """``metric`` against environment steps, one line per method: mean over seeds with a shaded band.
+
+    :param sources: results CSV path(s) (``method,env,seed,env_steps,<metric>`` columns) or rows as dicts
+    :param metric: column to plot
+    :param out: save the figure there
+    :param ax: axis to draw on; ``None`` for a new figure
+    :param env: keep only this env's rows; ``None`` keeps all (lines are then named ``method (env)`` if several)
+    :param reference: horizontal reference levels, ``{name: value}`` (e.g. the paper's final coverage)
+    :param band: ``"std"`` (default), ``"sem"`` (standard error) or ``"minmax"`` over seeds
+    :param title: axis title; ``None`` for a default
+    :return: the axis
+    """
+    rows = [r for r in _load_rows(sources) if env is None or r.get("env") == env]
+    if not rows:
+        raise ValueError(f"plot_curves: no rows{'' if env is None else f' for env {env!r}'}")
+    missing = [r for r in rows if metric not in r]
+    if missing:
+        raise ValueError(f"plot_curves: column {metric!r} missing (columns: {sorted(missing[0])})")
+    envs = sorted({str(r.get("env", "")) for r in rows})
+    per_run: dict[tuple[str, str], dict[str, list[tuple[int, float]]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        per_run[(str(r["method"]), str(r.get("env", "")))][str(r.get("seed", ""))].append(
+            (int(r["env_steps"]), float(r[metric]))
+        )
+
+    ax = ax if ax is not None else new_axes((7.0, 4.5))
+    for method, env_id in sorted(per_run):
+        curves = []
+        for points in per_run[(method, env_id)].values():
+            points.sort()
+            steps = np.array([p[0] for p in points], dtype=np.float64)
+            values = np.array([p[1] for p in points], dtype=np.float64)
+            curves.append((steps, values))
+        x, mean, low, high = _mean_band(curves, band)
+        name = method if len(envs) == 1 else f"{method} ({env_id})"
+        name += f" (n={len(curves)})"
+        (line,) = ax.plot(x, mean, label=name, marker="." if len(x) < 30 else None)
+        if len(curves) > 1:
+            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+
+    handles: list[Any] = []
+    for name, value in (reference or {}).items():
+        ax.axhline(float(value), linestyle="--", linewidth=1.0, color="0.4")
+        ax.annotate(
+            f"{name}: {value:g}",
+            xy=(1.0, float(value)),
+            xycoords=("axes fraction", "data"),
+            xytext=(-4, 3),
+            textcoords="offset points",
+            ha="right",
+            fontsize="small",
+            color="0.3",
+        )
+    if reference:
+        handles.append(Line2D([], [], linestyle="--", color="0.4", label="reference"))
+
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(METRIC_LABELS.get(metric, metric))
+    if metric == "coverage":
+        ax.set_ylim(-0.02, 1.02)
+    if title is None:
+        title = f"{metric} vs environment steps"
+        if len(envs) == 1 and envs[0]:
+            title += f" on {envs[0]}"
+    ax.set_title(title)
+    band_name = {"std": "mean ± 1 std", "sem": "mean ± 1 s.e.m.", "minmax": "mean, min-max"}[band]
+    ax.legend(
+        handles=ax.get_legend_handles_labels()[0] + handles,
+        title=f"{band_name} over seeds",
+        fontsize="small",
+        title_fontsize="small",
+        loc="best",
+    )
+    ax.grid(True, alpha=0.3)
+    if out is not None:
+        ax.figure.savefig(out, dpi=120)
+    return ax
+
+
+__all__ = ["plot_goal_space", "plot_curves", "new_axes", "LABEL_NAMES", "LABEL_COLORS"]

@@ -1,0 +1,70 @@
+"""Goal-space maps and learning curves render headless and reject bad input."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sb3_goalgan.goals import make_adapter
+from sb3_goalgan.goals.coverage import CoverageResult, append_result_row
+from sb3_goalgan.plotting import plot_curves, plot_goal_space
+
+
+def _fake_result(adapter) -> CoverageResult:
+    goals = adapter.feasible_goals()
+    per_goal = (np.arange(len(goals)) % 3 == 0).astype(float)
+    return CoverageResult(coverage=float(per_goal.mean()), per_goal=per_goal, goals=goals, env_steps=0)
+
+
+@pytest.mark.parametrize(
+    "env_id", ["PointMaze_UMaze-v3", "AntMaze_UMaze-v5", "FetchPickAndPlace-v4", "sb3_goalgan/PointMass4D-v0"]
+)
+def test_plot_goal_space(env_id: str, tmp_path) -> None:
+    adapter = make_adapter(gym.make(env_id))
+    rng = np.random.default_rng(0)
+    goals = adapter.sample_uniform(rng, 30)
+    out = tmp_path / "goals.png"
+    ax = plot_goal_space(adapter, _fake_result(adapter), goals, labels=rng.integers(0, 3, 30), out=out)
+    assert out.stat().st_size > 0
+    assert len(ax.get_legend().get_texts()) == 3
+    ax = plot_goal_space(adapter, goals=goals, labels=["too easy"] * 10 + ["GOID"] * 10 + ["too_hard"] * 10)
+    assert "GOID (10)" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_plot_goal_space_bad_labels() -> None:
+    adapter = make_adapter(gym.make("sb3_goalgan/PointMass2D-v0"))
+    goals = np.zeros((3, 2))
+    with pytest.raises(ValueError, match="unknown goal label"):
+        plot_goal_space(adapter, goals=goals, labels=["easy", "meh", "hard"])
+    with pytest.raises(ValueError, match="labels for"):
+        plot_goal_space(adapter, goals=goals, labels=[0, 1])
+
+
+def test_plot_curves_from_csv(tmp_path) -> None:
+    paths = []
+    for method in ("goalgan", "uniform"):
+        path = tmp_path / f"{method}.csv"
+        for seed in range(3):
+            for steps in range(0, 5001, 1000):
+                append_result_row(path, method, "PointMaze_UMaze-v3", seed, steps + seed, steps / 5000 * (seed + 1) / 4)
+        paths.append(path)
+    out = tmp_path / "curves.png"
+    ax = plot_curves(paths, out=out, reference={"paper": 0.7})
+    assert out.stat().st_size > 0
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "goalgan (n=3)" in labels and "uniform (n=3)" in labels
+    assert "PointMaze_UMaze-v3" in ax.get_title()
+    assert ax.get_xlabel() == "environment steps"
+    mean_line = ax.get_lines()[0]
+    assert np.all(np.diff(mean_line.get_xdata()) > 0)
+
+
+def test_plot_curves_rows_and_errors() -> None:
+    rows = [{"method": "m", "env": "e", "seed": "0", "env_steps": s, "coverage": s / 10} for s in range(5)]
+    ax = plot_curves(rows, band="sem")
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), [0.0, 0.1, 0.2, 0.3, 0.4])
+    with pytest.raises(ValueError, match="no rows"):
+        plot_curves(rows, env="other")
+    with pytest.raises(ValueError, match="missing"):
+        plot_curves(rows, metric="success_rate")
