@@ -1,7 +1,8 @@
 """Figures for Goal GAN experiments (Florensa et al., ICML 2018): goal-space maps (Fig. 2-style) and learning curves.
 
 Figures are built on :class:`matplotlib.figure.Figure` with an Agg canvas rather than through ``pyplot``, so the
-module never changes the global backend and works headless (training jobs, CI).
+module never changes the global backend and works headless (training jobs, CI). Both functions return the
+:class:`~matplotlib.figure.Figure` (save it with ``fig.savefig``; no ``plt.close`` needed, pyplot never holds it).
 """
 
 from __future__ import annotations
@@ -19,22 +20,24 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
+from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD
 from sb3_goalgan.goals.base import GoalAdapter
 from sb3_goalgan.goals.coverage import CoverageResult, read_results
 
-#: Goal labels of Goal GAN's GOID criterion (Sec. 4.1): 0 too easy (success > R_max), 1 GOID, 2 too hard (< R_min).
-LABEL_NAMES = ("too easy", "GOID", "too hard")
-LABEL_COLORS = ("tab:blue", "tab:orange", "tab:red")
+#: Goal labels of Goal GAN's GOID criterion (Sec. 4.1), same integers as :mod:`sb3_goalgan.goalgan.labels`:
+#: 0 too hard (success < R_min), 1 GOID, 2 too easy (success > R_max).
+LABEL_NAMES = {TOO_HARD: "too hard", GOID: "GOID", TOO_EASY: "too easy"}
+LABEL_COLORS = {TOO_HARD: "tab:red", GOID: "tab:orange", TOO_EASY: "tab:blue"}
 _LABEL_ALIASES = {
-    "too easy": 0,
-    "too_easy": 0,
-    "easy": 0,
-    "goid": 1,
-    "good": 1,
-    "intermediate": 1,
-    "too hard": 2,
-    "too_hard": 2,
-    "hard": 2,
+    "too hard": TOO_HARD,
+    "too_hard": TOO_HARD,
+    "hard": TOO_HARD,
+    "goid": GOID,
+    "good": GOID,
+    "intermediate": GOID,
+    "too easy": TOO_EASY,
+    "too_easy": TOO_EASY,
+    "easy": TOO_EASY,
 }
 
 METRIC_LABELS = {"coverage": "coverage (fraction of feasible grid goals reached)"}
@@ -59,7 +62,7 @@ def _label_indices(labels: Sequence[Any] | np.ndarray) -> np.ndarray:
                 f"unknown goal label {err.args[0]!r}; use 0/1/2 or one of {sorted(_LABEL_ALIASES)}"
             ) from err
     if idx.size and (idx.min() < 0 or idx.max() > 2):
-        raise ValueError("integer labels must be 0 (too easy), 1 (GOID) or 2 (too hard)")
+        raise ValueError("integer labels must be 0 (too hard), 1 (GOID) or 2 (too easy)")
     return idx
 
 
@@ -86,7 +89,7 @@ def plot_goal_space(
     ax: Axes | None = None,
     title: str | None = None,
     out: str | os.PathLike[str] | None = None,
-) -> Axes:
+) -> Figure:
     """The Goal GAN goal-space figure: walls / feasible region, coverage map, and current goals by label.
 
     Goal spaces with more than two dimensions (N-dim point mass, Fetch's x, y, z) are projected on their first
@@ -95,12 +98,13 @@ def plot_goal_space(
     :param adapter: draws the env's walls or feasible region and gives the axis limits
     :param coverage_result: per-goal success on the coverage grid, drawn as a heat map (white 0 -> green 1)
     :param goals: current training goals, shape ``(n, goal_dim)``, drawn as dots
-    :param labels: one per goal: ``0``/``1``/``2`` or ``"too easy"``/``"GOID"``/``"too hard"`` (GOID criterion,
-        Sec. 4.1); ``None`` draws all goals in one colour
+    :param labels: one per goal: ``0`` too hard / ``1`` GOID / ``2`` too easy (as
+        :func:`sb3_goalgan.goalgan.labels.difficulty_labels`), or the strings ``"too hard"``/``"GOID"``/``"too easy"``
+        (GOID criterion, Sec. 4.1); ``None`` draws all goals in one colour
     :param ax: axis to draw on; ``None`` for a new figure
     :param title: axis title; ``None`` for a default naming the projection if any
     :param out: save the figure there (format from the extension)
-    :return: the axis
+    :return: the figure (``fig.axes[0]`` is the map, ``fig.axes[1]`` the colour bar if any)
     """
     ax = ax if ax is not None else new_axes()
     adapter.draw(ax)
@@ -130,7 +134,8 @@ def plot_goal_space(
             idx = _label_indices(labels)
             if len(idx) != len(xy):
                 raise ValueError(f"got {len(idx)} labels for {len(xy)} goals")
-            for k, (name, color) in enumerate(zip(LABEL_NAMES, LABEL_COLORS)):
+            for k in (TOO_EASY, GOID, TOO_HARD):
+                name, color = LABEL_NAMES[k], LABEL_COLORS[k]
                 mask = idx == k
                 ax.scatter(xy[mask, 0], xy[mask, 1], s=8, color=color, label=f"{name} ({mask.sum()})", zorder=3)
         ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
@@ -144,7 +149,7 @@ def plot_goal_space(
     ax.set_ylabel("goal dim 1" if adapter.goal_dim != 2 else "y")
     if out is not None:
         ax.figure.savefig(out, dpi=120)
-    return ax
+    return ax.figure
 
 
 def _load_rows(sources: Any) -> list[dict[str, Any]]:
@@ -188,7 +193,7 @@ def plot_curves(
     reference: Mapping[str, float] | None = None,
     band: str = "std",
     title: str | None = None,
-) -> Axes:
+) -> Figure:
     """``metric`` against environment steps, one line per method: mean over seeds with a shaded band.
 
     :param sources: results CSV path(s) (``method,env,seed,env_steps,<metric>`` columns) or rows as dicts
@@ -199,7 +204,7 @@ def plot_curves(
     :param reference: horizontal reference levels, ``{name: value}`` (e.g. the paper's final coverage)
     :param band: ``"std"`` (default), ``"sem"`` (standard error) or ``"minmax"`` over seeds
     :param title: axis title; ``None`` for a default
-    :return: the axis
+    :return: the figure (``fig.axes[0]`` is the plot)
     """
     rows = [r for r in _load_rows(sources) if env is None or r.get("env") == env]
     if not rows:
@@ -265,7 +270,7 @@ def plot_curves(
     ax.grid(True, alpha=0.3)
     if out is not None:
         ax.figure.savefig(out, dpi=120)
-    return ax
+    return ax.figure
 
 
 __all__ = ["plot_goal_space", "plot_curves", "new_axes", "LABEL_NAMES", "LABEL_COLORS"]

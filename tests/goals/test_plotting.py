@@ -25,11 +25,16 @@ def test_plot_goal_space(env_id: str, tmp_path) -> None:
     rng = np.random.default_rng(0)
     goals = adapter.sample_uniform(rng, 30)
     out = tmp_path / "goals.png"
-    ax = plot_goal_space(adapter, _fake_result(adapter), goals, labels=rng.integers(0, 3, 30), out=out)
+    fig = plot_goal_space(adapter, _fake_result(adapter), goals, labels=rng.integers(0, 3, 30), out=out)
+    ax = fig.axes[0]
     assert out.stat().st_size > 0
     assert len(ax.get_legend().get_texts()) == 3
-    ax = plot_goal_space(adapter, goals=goals, labels=["too easy"] * 10 + ["GOID"] * 10 + ["too_hard"] * 10)
-    assert "GOID (10)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    ax = plot_goal_space(adapter, goals=goals, labels=["too easy"] * 5 + ["GOID"] * 10 + ["too_hard"] * 15).axes[0]
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert texts == ["too easy (5)", "GOID (10)", "too hard (15)"]
+    # Integer labels follow sb3_goalgan.goalgan.labels: 0 too hard, 1 GOID, 2 too easy.
+    ax = plot_goal_space(adapter, goals=goals[:3], labels=np.array([0, 0, 2])).axes[0]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["too easy (1)", "GOID (0)", "too hard (2)"]
 
 
 def test_plot_goal_space_bad_labels() -> None:
@@ -50,7 +55,7 @@ def test_plot_curves_from_csv(tmp_path) -> None:
                 append_result_row(path, method, "PointMaze_UMaze-v3", seed, steps + seed, steps / 5000 * (seed + 1) / 4)
         paths.append(path)
     out = tmp_path / "curves.png"
-    ax = plot_curves(paths, out=out, reference={"paper": 0.7})
+    ax = plot_curves(paths, out=out, reference={"paper": 0.7}).axes[0]
     assert out.stat().st_size > 0
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "goalgan (n=3)" in labels and "uniform (n=3)" in labels
@@ -62,7 +67,7 @@ def test_plot_curves_from_csv(tmp_path) -> None:
 
 def test_plot_curves_rows_and_errors() -> None:
     rows = [{"method": "m", "env": "e", "seed": "0", "env_steps": s, "coverage": s / 10} for s in range(5)]
-    ax = plot_curves(rows, band="sem")
+    ax = plot_curves(rows, band="sem").axes[0]
     np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), [0.0, 0.1, 0.2, 0.3, 0.4])
     with pytest.raises(ValueError, match="no rows"):
         plot_curves(rows, env="other")
