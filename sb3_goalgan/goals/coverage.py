@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import os
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_goalgan.envs.point_mass import PointMassEnv
 from sb3_goalgan.goals.base import GoalAdapter, unwrapped_chain
@@ -74,23 +76,46 @@ def episode_horizon(env: gym.Env) -> int | None:
     return None if spec is None or spec.max_episode_steps is None else int(spec.max_episode_steps)
 
 
-def _is_plain_point_mass(env: gym.Env) -> bool:
-    """True if ``env`` is a point mass whose wrappers leave observations, actions and rewards unchanged."""
-    if not isinstance(env.unwrapped, PointMassEnv):
-        return False
+def _has_transparent_wrappers(env: gym.Env) -> bool:
+    """True if every wrapper of ``env`` leaves observations, actions and rewards unchanged."""
     transparent: tuple[type, ...] = (
         gym.wrappers.TimeLimit,
         gym.wrappers.OrderEnforcing,
         gym.wrappers.PassiveEnvChecker,
         gym.wrappers.RecordEpisodeStatistics,
+        Monitor,
     )
-    try:
-        from stable_baselines3.common.monitor import Monitor
-
-        transparent += (Monitor,)
-    except ImportError:  # pragma: no cover - SB3 is a dependency
-        pass
     return all(type(w) in transparent for w in unwrapped_chain(env)[:-1])
+
+
+def _is_plain_point_mass(env: gym.Env) -> bool:
+    return isinstance(env.unwrapped, PointMassEnv) and _has_transparent_wrappers(env)
+
+
+#: Lockstep copies made for single envs, kept alive with the env they copy (making a MuJoCo maze takes ~50 ms).
+_EVAL_COPIES: weakref.WeakKeyDictionary[gym.Env, list[gym.Env]] = weakref.WeakKeyDictionary()
+
+#: Envs run in lockstep by default when a single copyable env is given: one batched ``predict`` per step for
+#: 16 goals. An SB3 ``predict`` call costs ~1 ms, far more than a MuJoCo maze step, so this is a ~5x speed-up.
+DEFAULT_LOCKSTEP_ENVS = 16
+
+
+def _lockstep_envs(env: gym.Env, n_envs: int | None) -> list[gym.Env]:
+    """``env`` plus ``n_envs - 1`` copies re-made from its spec (only if its wrappers are all transparent)."""
+    copyable = getattr(env, "spec", None) is not None and _has_transparent_wrappers(env)
+    if n_envs is None:
+        n_envs = DEFAULT_LOCKSTEP_ENVS if copyable else 1
+    if n_envs <= 1:
+        return [env]
+    if not copyable:
+        raise ValueError(
+            f"evaluate_coverage: can't copy {type(env.unwrapped).__name__} for n_envs={n_envs}: it has no spec or "
+            "wrappers that may change observations; pass a sequence of envs instead"
+        )
+    copies = _EVAL_COPIES.setdefault(env, [])
+    while len(copies) < n_envs - 1:
+        copies.append(gym.make(env.spec))
+    return [env, *copies[: n_envs - 1]]
 
 
 def evaluate_coverage(
@@ -103,6 +128,7 @@ def evaluate_coverage(
     seed: int | None = 0,
     max_steps: int | None = None,
     batched: bool | None = None,
+    n_envs: int | None = None,
 ) -> CoverageResult:
     """Success rate of a policy over a fixed set of goals (Goal GAN's coverage).
 
@@ -110,9 +136,10 @@ def evaluate_coverage(
 
     - point-mass fast path (default when ``env`` is an unmodified point mass): all goals x rollouts advance
       together through the env's own vectorised dynamics, one ``predict`` call per time step;
-    - ``env`` a sequence of envs (copies of one env): lockstep, ``len(env)`` goals at a time, one batched
-      ``predict`` per step;
-    - ``env`` a single env: one goal at a time (fine for mazes: 112 goals x 300 steps).
+    - lockstep: ``len(envs)`` goals at a time, one batched ``predict`` per step. ``env`` may be a sequence of
+      identical envs; a single env whose wrappers don't touch observations is joined by copies re-made from
+      its spec (``n_envs``, default 16, cached);
+    - one goal at a time on the single env given (``n_envs=1``, or an env that can't be copied).
 
     :param model_or_policy: SB3 model, or callable mapping a batch of observations to a batch of actions
     :param env: the evaluation env, or a sequence of identical envs to run in lockstep
@@ -124,8 +151,10 @@ def evaluate_coverage(
         depend on the evaluation order; ``None`` leaves the env's RNG alone
     :param max_steps: horizon; ``None`` for the env's time limit (the episode also ends when the env says so)
     :param batched: force (``True``) or forbid (``False``) the point-mass fast path; ``None`` = auto
+    :param n_envs: lockstep envs for a single ``env`` outside the fast path; ``None`` = 16 if it can be copied
     """
     envs = list(env) if isinstance(env, Sequence) else [env]
+    single = not isinstance(env, Sequence)
     if not envs:
         raise ValueError("evaluate_coverage: got an empty sequence of envs")
     if adapter is None:
@@ -148,6 +177,8 @@ def evaluate_coverage(
             model_or_policy, envs[0].unwrapped, goals, n_rollouts, deterministic, horizon
         )
     else:
+        if single:
+            envs = _lockstep_envs(envs[0], n_envs)
         success, steps = _rollout_lockstep(
             model_or_policy, envs, adapter, goals, n_rollouts, deterministic, seed, horizon
         )

@@ -67,20 +67,39 @@ def test_point_maze_open_coverage() -> None:
     env = gym.make("PointMaze_Open-v3")
     adapter = make_adapter(env, start_cell="first_free")
     goals = adapter.feasible_goals()[::8]  # 30 goals spread over the 15 cells: keeps the test fast
-    result = evaluate_coverage(pd_controller, env, adapter=adapter, goals=goals, max_steps=150)
+    result = evaluate_coverage(pd_controller, env, adapter=adapter, goals=goals, max_steps=150, n_envs=1)
     assert result.coverage == 1.0
-    random = evaluate_coverage(RandomPolicy(2), env, adapter=adapter, goals=goals, max_steps=100)
+    random = evaluate_coverage(RandomPolicy(2), env, adapter=adapter, goals=goals, max_steps=100, n_envs=1)
     assert random.coverage < 0.5
 
 
 def test_lockstep_envs_match_single_env() -> None:
-    adapter = make_adapter(gym.make("PointMaze_UMaze-v3"), start_cell="first_free")
+    env = gym.make("PointMaze_UMaze-v3")
+    adapter = make_adapter(env, start_cell="first_free")
     goals = adapter.feasible_goals()[::10]
-    single = evaluate_coverage(pd_controller, gym.make("PointMaze_UMaze-v3"), adapter, goals, max_steps=60)
-    envs = [gym.make("PointMaze_UMaze-v3") for _ in range(4)]
-    batch = evaluate_coverage(pd_controller, envs, adapter, goals, max_steps=60)
-    np.testing.assert_array_equal(single.per_goal, batch.per_goal)
+    single = evaluate_coverage(pd_controller, env, adapter, goals, max_steps=60, n_envs=1)
     assert 0.0 < single.coverage < 1.0  # the straight-line controller can't turn the U's corner
+    envs = [gym.make("PointMaze_UMaze-v3") for _ in range(4)]
+    given = evaluate_coverage(pd_controller, envs, adapter, goals, max_steps=60)
+    auto = evaluate_coverage(pd_controller, env, adapter, goals, max_steps=60, n_envs=3)  # copies of env.spec
+    for other in (given, auto):
+        np.testing.assert_array_equal(single.per_goal, other.per_goal)
+        assert single.env_steps == other.env_steps
+
+
+class _Shift(gym.ObservationWrapper):
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {**observation, "observation": observation["observation"] + 0.0}
+
+
+def test_env_with_observation_wrapper_is_not_copied() -> None:
+    env = _Shift(gym.make("PointMaze_UMaze-v3"))
+    adapter = make_adapter(env, start_cell="first_free")
+    goals = adapter.feasible_goals()[:2]
+    result = evaluate_coverage(pd_controller, env, adapter, goals, max_steps=20)  # falls back to one env
+    assert result.per_goal.shape == (2,)
+    with pytest.raises(ValueError, match="can't copy"):
+        evaluate_coverage(pd_controller, env, adapter, goals, max_steps=20, n_envs=4)
 
 
 def test_sb3_model_and_callback(tmp_path) -> None:
