@@ -82,7 +82,8 @@ class Demonstrations:
         lengths = np.asarray(self.episode_lengths)
         if lengths.ndim != 1 or lengths.size == 0 or not np.issubdtype(lengths.dtype, np.integer):
             raise DemonstrationError(
-                f"episode_lengths must be a non-empty 1-D integer array, got shape {lengths.shape} dtype {lengths.dtype}"
+                "episode_lengths must be a non-empty 1-D integer array, "
+                f"got shape {lengths.shape} dtype {lengths.dtype}"
             )
         if (lengths < 1).any():
             raise DemonstrationError("episode_lengths: every episode needs at least one action")
@@ -120,6 +121,9 @@ class Demonstrations:
             succ = np.asarray(self.success)
             if succ.shape != lengths.shape:
                 raise DemonstrationError(f"success must have shape {lengths.shape}, got {succ.shape}")
+            # Only exact 0/1 values are flags: casting e.g. NaN or 0.5 to bool would silently give True.
+            if succ.dtype != bool and not (np.issubdtype(succ.dtype, np.number) and np.isin(succ, (0, 1)).all()):
+                raise DemonstrationError(f"success must be a bool (or 0/1) array, got dtype {succ.dtype}")
             self.success = succ.astype(bool)
         if observation_space is not None:
             for key in OBS_KEYS:
@@ -127,10 +131,22 @@ class Demonstrations:
                     raise DemonstrationError(f"the env's observation space has no '{key}' key")
                 want = observation_space.spaces[key].shape
                 if getattr(self, key).shape[1:] != want:
-                    raise DemonstrationError(f"{key} rows have shape {getattr(self, key).shape[1:]}, env expects {want}")
+                    raise DemonstrationError(
+                        f"{key} rows have shape {getattr(self, key).shape[1:]}, env expects {want}"
+                    )
         if action_space is not None and self.actions is not None:
             if self.actions.shape[1:] != action_space.shape:
-                raise DemonstrationError(f"actions rows have shape {self.actions.shape[1:]}, env expects {action_space.shape}")
+                raise DemonstrationError(
+                    f"actions rows have shape {self.actions.shape[1:]}, env expects {action_space.shape}"
+                )
+            # float32 storage may round a bound by one ulp; anything beyond that is a real violation.
+            tol = 1e-5
+            low, high = np.asarray(action_space.low), np.asarray(action_space.high)
+            if (self.actions < low - tol).any() or (self.actions > high + tol).any():
+                raise DemonstrationError(
+                    f"actions lie outside the action space bounds [{low.min()}, {high.max()}] "
+                    f"(range found [{self.actions.min()}, {self.actions.max()}])"
+                )
         return self
 
     def episode(self, i: int) -> dict[str, np.ndarray]:
@@ -158,14 +174,38 @@ class Demonstrations:
             success=None if self.success is None else self.success[:n_episodes],
         )
 
+    def without_actions(self) -> Demonstrations:
+        """The same episodes as state-only demonstrations (actions dropped)."""
+        return Demonstrations(
+            observation=self.observation,
+            achieved_goal=self.achieved_goal,
+            desired_goal=self.desired_goal,
+            episode_lengths=self.episode_lengths,
+            actions=None,
+            success=self.success,
+        )
+
     @classmethod
     def from_episodes(cls, episodes: list[dict[str, np.ndarray]]) -> Demonstrations:
         """Build from per-episode dicts with keys of :data:`OBS_KEYS` (``L + 1`` rows), optional
-        ``actions`` (``L`` rows) and optional ``success`` (a bool)."""
+        ``actions`` (``L`` rows) and optional ``success`` (a bool).
+
+        :param episodes: the episodes; ``actions`` and ``success`` must be in all of them or in none
+        :raises DemonstrationError: naming the offending field
+        """
         if not episodes:
-            raise DemonstrationError("no episodes given")
+            raise DemonstrationError("episodes: no episodes given")
+        for i, ep in enumerate(episodes):
+            missing = [key for key in OBS_KEYS if key not in ep]
+            if missing:
+                raise DemonstrationError(f"episode {i} has no {missing} key(s)")
         has_actions = all("actions" in ep for ep in episodes)
         has_success = all("success" in ep for ep in episodes)
+        # Silently dropping the actions of all episodes because one lacks them would turn a bug into
+        # state-only demonstrations.
+        for key, has_all in (("actions", has_actions), ("success", has_success)):
+            if not has_all and any(key in ep for ep in episodes):
+                raise DemonstrationError(f"{key}: given for some episodes but not for all")
         return cls(
             **{key: np.concatenate([np.asarray(ep[key], dtype=np.float32) for ep in episodes]) for key in OBS_KEYS},
             episode_lengths=np.array([len(ep["observation"]) - 1 for ep in episodes], dtype=np.int64),
@@ -176,6 +216,10 @@ class Demonstrations:
         )
 
     def save(self, path: str | os.PathLike) -> None:
+        """Write the compressed ``.npz`` layout of this module (plain arrays, loadable without pickle).
+
+        :param path: the file path (``numpy`` appends ``.npz`` if it has another suffix)
+        """
         arrays = {key: getattr(self, key) for key in OBS_KEYS}
         arrays["episode_lengths"] = self.episode_lengths
         if self.actions is not None:
@@ -189,8 +233,11 @@ class Demonstrations:
         """Load the ``.npz`` layout of this module (``allow_pickle=False``)."""
         try:
             data = np.load(path, allow_pickle=False)
-        except ValueError as exc:
+        except (ValueError, EOFError, OSError) as exc:
+            # A pickle (or garbage) file ends up here: numpy refuses to unpickle with allow_pickle=False.
             raise DemonstrationError(f"{path}: not a pickle-free .npz file ({exc})") from exc
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise DemonstrationError(f"{path}: a single .npy array, expected a .npz archive of named arrays")
         with data:
             missing = [key for key in (*OBS_KEYS, "episode_lengths") if key not in data.files]
             if missing:
@@ -198,9 +245,16 @@ class Demonstrations:
             unknown = set(data.files) - {*OBS_KEYS, "episode_lengths", "actions", "success"}
             if unknown:
                 raise DemonstrationError(f"{path}: unknown key(s) {sorted(unknown)}")
+            arrays: dict[str, np.ndarray] = {}
+            for key in data.files:
+                try:
+                    arrays[key] = data[key]
+                except ValueError as exc:
+                    # An object array inside the archive is only unpickled on access.
+                    raise DemonstrationError(f"{key}: stored as pickled objects, not a plain array ({exc})") from exc
             return cls(
-                **{key: data[key] for key in OBS_KEYS},
-                episode_lengths=data["episode_lengths"],
-                actions=data["actions"] if "actions" in data.files else None,
-                success=data["success"] if "success" in data.files else None,
+                **{key: arrays[key] for key in OBS_KEYS},
+                episode_lengths=arrays["episode_lengths"],
+                actions=arrays.get("actions"),
+                success=arrays.get("success"),
             )
