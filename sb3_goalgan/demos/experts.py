@@ -79,7 +79,7 @@ class FetchPickAndPlaceExpert(Expert):
     :param action_space: the env's action space
     :param hover_height: height (m) above the block from which the gripper descends
     :param align_tol: horizontal distance (m) to the block under which the gripper may descend
-    :param grasp_tol: distance (m) between gripper and block centre under which it closes
+    :param grasp_tol: height (m) of the grip site above the block centre under which it closes
     """
 
     # Each finger reads ~0.05 fully open, ~0 fully closed and ~0.025 around the 5 cm block, so a
@@ -410,6 +410,34 @@ def _expert_kind(env: gym.Env) -> str | None:
 def supported_envs() -> list[str]:
     """Env families that :func:`make_expert` has a scripted expert for."""
     return sorted(_ID_PREFIXES)
+
+
+#: Perturbations of :func:`make_expert` measured to give a success rate of about 0.5, for benchmarks
+#: that need a sub-optimal expert. FetchPickAndPlace-v4 with ``noise_std=0.35``: 0.48 over 200
+#: episodes (``record_demonstrations(..., n_episodes=100, noise_std=0.35, seed=s)`` for s = 0, 1;
+#: 0.34 gives 0.555, 0.36 gives 0.42 — the success falls steeply with the noise, since a noisy
+#: gripper command drops the block). ``epsilon`` alone is flatter but noisier: 0.2 gives about 0.5.
+HALF_SUCCESS_PERTURBATION: dict[str, dict[str, float]] = {
+    "FetchPickAndPlace": {"noise_std": 0.35},
+}
+
+
+def make_half_success_expert(env: gym.Env, seed: int | None = 0, rng: np.random.Generator | None = None) -> Expert:
+    """The expert of ``env`` perturbed to succeed about half of the time (see :data:`HALF_SUCCESS_PERTURBATION`).
+
+    :param env: an env of a family listed in :data:`HALF_SUCCESS_PERTURBATION`
+    :param seed: seed of the perturbation RNG (ignored when ``rng`` is given)
+    :param rng: the RNG to draw perturbations from
+    :raises ValueError: if no such perturbation was measured for this env
+    """
+    kind = _expert_kind(env)
+    family = next((prefix for prefix, k in _ID_PREFIXES.items() if k == kind), None)
+    if family not in HALF_SUCCESS_PERTURBATION:
+        raise ValueError(
+            f"no measured half-success perturbation for {family or type(env.unwrapped).__name__}; "
+            f"measured for: {', '.join(HALF_SUCCESS_PERTURBATION)}"
+        )
+    return make_expert(env, seed=seed, rng=rng, **HALF_SUCCESS_PERTURBATION[family])
 
 
 def make_expert(

@@ -11,6 +11,7 @@ from sb3_goalgan.demos import (
     NoisyExpert,
     PointMazeExpert,
     make_expert,
+    make_half_success_expert,
     record_demonstrations,
 )
 
@@ -27,6 +28,16 @@ def test_pick_and_place_expert_succeeds_on_90_percent_of_50_episodes():
 @pytest.mark.slow
 def test_push_expert_succeeds_on_90_percent_of_50_episodes():
     assert record_demonstrations("FetchPush-v4", 50, seed=0).success.mean() >= 0.9
+
+
+@pytest.mark.slow
+def test_half_success_pick_and_place_expert(make_env):
+    env = make_env("FetchPickAndPlace-v4")
+    demos = record_demonstrations(env, 40, expert=make_half_success_expert(env, seed=0), seed=0)
+    # Measured 0.48 over 200 episodes; 40 episodes give a binomial std of ~0.08.
+    assert 0.3 <= demos.success.mean() <= 0.7
+    with pytest.raises(ValueError, match="no measured half-success perturbation for FetchReach"):
+        make_half_success_expert(make_env("FetchReach-v4"))
 
 
 def test_reach_expert_succeeds_on_20_episodes():
