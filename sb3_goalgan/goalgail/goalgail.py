@@ -1,0 +1,521 @@
+"""goalGAIL: DDPG + HER + goal-conditioned GAIL with expert relabelling.
+
+Ding, Florensa, Phielipp, Abbeel, "Goal-conditioned Imitation Learning", NeurIPS 2019
+(https://arxiv.org/abs/1906.05838), Algorithm 1. One class, several modes (``mode=``):
+
+==============  =====================  ==================  ====================  ========================
+mode            agent HER relabelling  demos in the batch  discriminator reward  behaviour cloning loss
+==============  =====================  ==================  ====================  ========================
+``goalgail``    yes                    yes (relabelled)    yes                   no
+``gail``        no (p = 0)             yes (relabelled)    yes                   no
+``her``         yes                    no                  no                    no (= SB3 DDPG + HER)
+``her_bc``      yes                    yes (relabelled)    no                    yes, with Q-filter [1]
+==============  =====================  ==================  ====================  ========================
+
+[1] Nair, McGrew, Andrychowicz, Zaremba, Abbeel, "Overcoming Exploration in Reinforcement Learning with
+Demonstrations", ICRA 2018.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DDPG
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+from stable_baselines3.td3.policies import TD3Policy
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_goalgan.demos.dataset import DemonstrationError, Demonstrations
+from sb3_goalgan.goalgail.buffers import DemoHerReplayBuffer, as_demonstrations
+from sb3_goalgan.goalgail.discriminator import (
+    DISC_INPUTS,
+    GAIL_REWARDS,
+    GoalDiscriminator,
+    discriminator_loss,
+    gail_reward,
+)
+
+SelfGoalGAIL = TypeVar("SelfGoalGAIL", bound="GoalGAIL")
+
+MODES = ("goalgail", "gail", "her", "her_bc")
+REWARD_COMBINES = ("mix", "add")
+WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
+# Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
+_OWN_BUFFER_KWARGS = ("demo_batch_size", "demo_relabel_prob")
+
+
+class GoalGAIL(DDPG):
+    """goalGAIL (Ding et al. 2019) on top of SB3's DDPG; every DDPG argument keeps its meaning.
+
+    Each gradient step trains the critic and actor on ``batch_size`` agent transitions (HER-relabelled)
+    plus ``demo_batch_size`` demonstration transitions relabelled with their own future achieved goals
+    (expert relabelling, Sec. 4.2). In the ``goalgail`` and ``gail`` modes the reward of every row is
+    replaced, at sample time and with the current discriminator, by
+
+    * ``gail_reward_combine="mix"`` (Algorithm 1 of the paper): ``r = (1 - delta) * r_env + delta * f(D)``
+    * ``gail_reward_combine="add"`` (the released code): ``r = r_env + delta * f(D)``
+
+    where ``f(D) = clip(gail_reward_scale * f_kind(D(s, a|s', g)))`` and ``delta`` is annealed so the agent can
+    outgrow the demonstrator. An annealing **epoch** is ``anneal_every`` environment steps, counted over all
+    envs (``num_timesteps``): ``k = num_timesteps // anneal_every``; ``delta_k = gail_weight * decay**k``
+    (``exponential``), ``gail_weight * max(0, 1 - k / gail_weight_anneal_epochs)`` (``linear``),
+    ``gail_weight`` (``constant``), or ``schedule(k)`` for a callable.
+
+    The discriminator is trained ``n_disc_updates`` times every ``disc_train_freq`` gradient steps, on fresh
+    balanced batches (``disc_batch_size`` agent and as many expert transitions, both relabelled like the
+    policy batches, no reward computation), with BCE (expert = 1) plus a gradient penalty.
+
+    :param policy: The policy model to use (``MultiInputPolicy``)
+    :param env: The environment (a goal env with Dict observations)
+    :param demonstrations: Expert episodes: a :class:`~sb3_goalgan.demos.Demonstrations`, the path of its
+        ``.npz``, or None (only for ``mode="her"``). Validated against the env's spaces. They may also be
+        passed as ``replay_buffer_kwargs=dict(demonstrations=...)``. They are saved with the model.
+    :param mode: ``"goalgail"``, ``"gail"``, ``"her"`` or ``"her_bc"`` (see the module docstring)
+    :param demo_batch_size: Demonstration transitions added to every gradient step's batch (96 as the
+        original next to 256 agent transitions); 0 to keep demos out of the DDPG update
+    :param demo_relabel_prob: Probability of relabelling a demonstration with a future achieved goal (0.8)
+    :param disc_input: ``"s_s_g"`` (state-only D(s, s', g), the original's released configs) or ``"s_a_g"``
+    :param disc_net_arch: Discriminator hidden layers (256, 256)
+    :param disc_activation_fn: Discriminator hidden activation (tanh)
+    :param disc_use_achieved_goal: State s = concat(observation, achieved_goal) (True) or the observation
+    :param disc_normalize_input: Standardise the discriminator inputs with running statistics of its training
+        batches (clip 5), as the original's inputs went through HER's normaliser; needed for the gradient
+        penalty to leave D room to separate raw inputs that differ by centimetres
+    :param disc_learning_rate: Adam learning rate of the discriminator (1e-3, TF's default used originally)
+    :param disc_grad_penalty: Gradient penalty coefficient lambda (10)
+    :param n_disc_updates: Discriminator updates per trigger
+    :param disc_train_freq: Trigger the discriminator updates every this many gradient steps. The original
+        trains 20 times per cycle of 40 gradient steps: ``n_disc_updates=1, disc_train_freq=2`` (the default)
+        keeps that ratio at SB3's default of one gradient step per env step
+    :param disc_batch_size: Agent (and expert) transitions per discriminator update; None: ``demo_batch_size``
+        (or 96 if that is 0)
+    :param gail_reward_kind: f: ``"log_d"`` (log D, the original's default), ``"neg_log_1m_d"`` (-log(1-D)) or
+        ``"logit"``
+    :param gail_reward_scale: Multiplies f(D) (0.1 in the original)
+    :param gail_reward_clip: If set, f(D) (after scaling) is clipped to ``[-clip, clip]``
+    :param gail_reward_combine: ``"mix"`` (paper) or ``"add"`` (released code), see above
+    :param gail_weight: delta_0, the initial weight of the discriminator reward
+    :param gail_weight_schedule: ``"exponential"``, ``"linear"``, ``"constant"`` or a callable epoch -> delta
+    :param gail_weight_decay: Per-epoch factor of the exponential schedule (0.9 as in the paper)
+    :param gail_weight_anneal_epochs: Epochs for the linear schedule to reach 0
+    :param anneal_every: Environment steps per annealing epoch (1000: 10 cycles x 2 episodes x 50 steps,
+        one epoch of the original Fetch setup on one worker)
+    :param bc_weight: lambda_bc of the ``her_bc`` mode: actor loss += lambda_bc * (1 / N_D) * sum over demo rows
+        (Q-filtered) of ||pi(s) - a_demo||^2 (Nair et al. use lambda_2 = 1 / N_D, hence the normalisation)
+    :param bc_q_filter: Only clone demo actions the critic rates higher than the policy's, Q(s, a_demo) >
+        Q(s, pi(s)) (Nair et al.'s Q-filter)
+    :param learning_rate: see :class:`~stable_baselines3.DDPG`, and all the following DDPG arguments
+    :param _init_setup_model: Whether or not to build the networks at the creation of the instance
+    """
+
+    replay_buffer: DemoHerReplayBuffer | HerReplayBuffer  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[TD3Policy],
+        env: GymEnv | str,
+        demonstrations: Demonstrations | str | os.PathLike | None = None,
+        mode: str = "goalgail",
+        demo_batch_size: int = 96,
+        demo_relabel_prob: float = 0.8,
+        disc_input: str = "s_s_g",
+        disc_net_arch: Sequence[int] = (256, 256),
+        disc_activation_fn: type[nn.Module] = nn.Tanh,
+        disc_use_achieved_goal: bool = True,
+        disc_normalize_input: bool = True,
+        disc_learning_rate: float = 1e-3,
+        disc_grad_penalty: float = 10.0,
+        n_disc_updates: int = 1,
+        disc_train_freq: int = 2,
+        disc_batch_size: int | None = None,
+        gail_reward_kind: str = "log_d",
+        gail_reward_scale: float = 0.1,
+        gail_reward_clip: float | None = None,
+        gail_reward_combine: str = "mix",
+        gail_weight: float = 1.0,
+        gail_weight_schedule: str | Callable[[int], float] = "exponential",
+        gail_weight_decay: float = 0.9,
+        gail_weight_anneal_epochs: int = 10,
+        anneal_every: int = 1000,
+        bc_weight: float = 1.0,
+        bc_q_filter: bool = True,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        # Argument checks that do not need the env or the demonstrations; the defaults are valid, so these
+        # pass when ``load`` builds an empty instance (``_init_setup_model=False``) before restoring the data.
+        _check_choice("mode", mode, MODES)
+        _check_choice("disc_input", disc_input, DISC_INPUTS)
+        _check_choice("gail_reward_kind", gail_reward_kind, GAIL_REWARDS)
+        _check_choice("gail_reward_combine", gail_reward_combine, REWARD_COMBINES)
+        if not callable(gail_weight_schedule):
+            _check_choice("gail_weight_schedule", gail_weight_schedule, WEIGHT_SCHEDULES)
+        for name, value in (("n_disc_updates", n_disc_updates), ("demo_batch_size", demo_batch_size)):
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        for name, value in (("disc_train_freq", disc_train_freq), ("anneal_every", anneal_every)):
+            if value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        if disc_batch_size is not None and disc_batch_size < 1:
+            raise ValueError(f"disc_batch_size must be >= 1, got {disc_batch_size}")
+        if gail_reward_clip is not None and gail_reward_clip <= 0:
+            raise ValueError(f"gail_reward_clip must be > 0 or None, got {gail_reward_clip}")
+
+        # Demonstrations and our own buffer settings may come through replay_buffer_kwargs (SB3 style); take
+        # them out so that they are stored once (``self.demonstrations``), not pickled twice with the kwargs.
+        self.replay_buffer_kwargs = dict(self.replay_buffer_kwargs)
+        if "demonstrations" in self.replay_buffer_kwargs:
+            from_kwargs = self.replay_buffer_kwargs.pop("demonstrations")
+            if demonstrations is not None and from_kwargs is not None:
+                raise ValueError("demonstrations given twice: as an argument and in replay_buffer_kwargs")
+            demonstrations = demonstrations if demonstrations is not None else from_kwargs
+        for key in _OWN_BUFFER_KWARGS:
+            if key in self.replay_buffer_kwargs:
+                raise ValueError(f"pass {key} to GoalGAIL directly, not in replay_buffer_kwargs")
+
+        self.demonstrations = as_demonstrations(demonstrations)
+        self.mode = mode
+        self.demo_batch_size = demo_batch_size
+        self.demo_relabel_prob = demo_relabel_prob
+        self.disc_input = disc_input
+        self.disc_net_arch = tuple(disc_net_arch)
+        self.disc_activation_fn = disc_activation_fn
+        self.disc_use_achieved_goal = disc_use_achieved_goal
+        self.disc_normalize_input = disc_normalize_input
+        self.disc_learning_rate = disc_learning_rate
+        self.disc_grad_penalty = disc_grad_penalty
+        self.n_disc_updates = n_disc_updates
+        self.disc_train_freq = disc_train_freq
+        self.disc_batch_size = disc_batch_size
+        self.gail_reward_kind = gail_reward_kind
+        self.gail_reward_scale = gail_reward_scale
+        self.gail_reward_clip = gail_reward_clip
+        self.gail_reward_combine = gail_reward_combine
+        self.gail_weight = gail_weight
+        self.gail_weight_schedule = gail_weight_schedule
+        self.gail_weight_decay = gail_weight_decay
+        self.gail_weight_anneal_epochs = gail_weight_anneal_epochs
+        self.anneal_every = anneal_every
+        self.bc_weight = bc_weight
+        self.bc_q_filter = bc_q_filter
+        self.discriminator: GoalDiscriminator | None = None
+
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ setup
+
+    @property
+    def uses_discriminator(self) -> bool:
+        return self.mode in ("goalgail", "gail")
+
+    def _check_setup(self) -> None:
+        """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
+        if not isinstance(self.observation_space, spaces.Dict) or not {
+            "observation",
+            "achieved_goal",
+            "desired_goal",
+        } <= set(self.observation_space.spaces):
+            raise ValueError(
+                "GoalGAIL needs a goal env: a Dict observation space with 'observation', 'achieved_goal' and "
+                f"'desired_goal', got {self.observation_space}"
+            )
+        if self.mode == "her":
+            if self.demonstrations is not None:
+                warnings.warn("mode='her' uses no demonstrations: the given demonstrations are ignored", stacklevel=3)
+                self.demonstrations = None
+            return
+        if self.demonstrations is None:
+            raise ValueError(f"mode={self.mode!r} needs demonstrations (a Demonstrations or an .npz path)")
+        try:
+            self.demonstrations.validate(self.observation_space, self.action_space)  # type: ignore[arg-type]
+        except DemonstrationError as exc:
+            raise DemonstrationError(f"the demonstrations do not match the env: {exc}") from exc
+        if self.mode == "her_bc":
+            if not self.demonstrations.has_actions:
+                raise ValueError("mode='her_bc' clones demonstrated actions: the demonstrations are state-only")
+            if self.demo_batch_size < 1:
+                raise ValueError("mode='her_bc' needs demo_batch_size >= 1")
+        if self.uses_discriminator and self.disc_input == "s_a_g" and not self.demonstrations.has_actions:
+            raise ValueError("disc_input='s_a_g' needs demonstrations with actions; use disc_input='s_s_g'")
+        if self.replay_buffer_class is not None and not issubclass(self.replay_buffer_class, DemoHerReplayBuffer):
+            raise ValueError(
+                f"mode={self.mode!r} needs a DemoHerReplayBuffer (sub)class, got {self.replay_buffer_class.__name__}"
+            )
+
+    def _setup_model(self) -> None:
+        self._check_setup()
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = DemoHerReplayBuffer
+        if self.replay_buffer is None and issubclass(self.replay_buffer_class, DemoHerReplayBuffer):
+            # Built here rather than by OffPolicyAlgorithm so that the demonstrations reach the buffer without
+            # being added to self.replay_buffer_kwargs (which is pickled on save). Same arguments as SB3's.
+            kwargs = dict(self.replay_buffer_kwargs)
+            if self.mode == "gail":
+                if kwargs.get("n_sampled_goal", 0) != 0:
+                    raise ValueError("mode='gail' has no agent relabelling: do not set n_sampled_goal")
+                kwargs["n_sampled_goal"] = 0
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                env=self.env,
+                device=self.device,
+                n_envs=self.n_envs,
+                optimize_memory_usage=self.optimize_memory_usage,
+                demonstrations=self.demonstrations,
+                demo_batch_size=self.demo_batch_size,
+                demo_relabel_prob=self.demo_relabel_prob,
+                **kwargs,
+            )
+        # Seeds, lr schedule, policy (built after the buffer, which draws no random numbers, so the policy's
+        # initial weights are those SB3's DDPG would draw for the same seed).
+        super()._setup_model()
+        if self.uses_discriminator:
+            obs_space = self.observation_space
+            assert isinstance(obs_space, spaces.Dict)
+            state_dim = int(np.prod(obs_space["observation"].shape))
+            if self.disc_use_achieved_goal:
+                state_dim += int(np.prod(obs_space["achieved_goal"].shape))
+            self.discriminator = GoalDiscriminator(
+                state_dim=state_dim,
+                goal_dim=int(np.prod(obs_space["desired_goal"].shape)),
+                action_dim=int(np.prod(self.action_space.shape)),  # type: ignore[arg-type]
+                disc_input=self.disc_input,
+                use_achieved_goal=self.disc_use_achieved_goal,
+                normalize_input=self.disc_normalize_input,
+                net_arch=self.disc_net_arch,
+                activation_fn=self.disc_activation_fn,
+            ).to(self.device)
+            # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module, so that
+            # "discriminator.optimizer" can be listed in _get_torch_save_params.
+            self.discriminator.optimizer = th.optim.Adam(  # type: ignore[assignment]
+                self.discriminator.parameters(), lr=self.disc_learning_rate
+            )
+        else:
+            self.discriminator = None
+
+    # ------------------------------------------------------------------ reward
+
+    def current_gail_weight(self) -> float:
+        """delta for the current annealing epoch ``k = num_timesteps // anneal_every``."""
+        epoch = self.num_timesteps // self.anneal_every
+        schedule = self.gail_weight_schedule
+        if callable(schedule):
+            return float(schedule(epoch))
+        if schedule == "constant":
+            return float(self.gail_weight)
+        if schedule == "exponential":
+            return float(self.gail_weight * self.gail_weight_decay**epoch)
+        return float(self.gail_weight * max(0.0, 1.0 - epoch / max(self.gail_weight_anneal_epochs, 1)))
+
+    def discriminator_reward(self, data: DictReplayBufferSamples) -> th.Tensor:
+        """Scaled (and clipped) f(D(s, a|s', g)) for every row of a batch, without gradient."""
+        assert self.discriminator is not None
+        with th.no_grad():
+            logits = self.discriminator.logits(data.observations, data.next_observations, data.actions)
+            reward = self.gail_reward_scale * gail_reward(logits, self.gail_reward_kind)
+            if self.gail_reward_clip is not None:
+                reward = reward.clamp(-self.gail_reward_clip, self.gail_reward_clip)
+        return reward
+
+    def _combine_rewards(self, env_reward: th.Tensor, disc_reward: th.Tensor, delta: float) -> th.Tensor:
+        if self.gail_reward_combine == "mix":
+            return (1.0 - delta) * env_reward + delta * disc_reward
+        return env_reward + delta * disc_reward
+
+    # ------------------------------------------------------------------ training
+
+    def _train_discriminator(self, n_updates: int) -> dict[str, float]:
+        """``n_updates`` Adam steps on fresh balanced agent / expert batches; returns averaged statistics."""
+        assert self.discriminator is not None and isinstance(self.replay_buffer, DemoHerReplayBuffer)
+        n = self.disc_batch_size or self.demo_batch_size or 96
+        sums: dict[str, float] = {}
+        for _ in range(n_updates):
+            agent, expert = self.replay_buffer.sample_discriminator(n, n, env=self._vec_normalize_env)
+            gen_x = self.discriminator.make_input(agent.observations, agent.next_observations, agent.actions)
+            exp_x = self.discriminator.make_input(expert.observations, expert.next_observations, expert.actions)
+            self.discriminator.update_normalizer(th.cat([exp_x, gen_x]))
+            loss, stats = discriminator_loss(self.discriminator, exp_x, gen_x, self.disc_grad_penalty)
+            self.discriminator.optimizer.zero_grad()
+            loss.backward()
+            self.discriminator.optimizer.step()
+            for key, value in stats.items():
+                sums[key] = sums.get(key, 0.0) + value
+        return {key: value / max(n_updates, 1) for key, value in sums.items()}
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """TD3/DDPG update (same operations and random draws as SB3's ``TD3.train``) plus, depending on the
+        mode, discriminator updates, the discriminator reward and the behaviour-cloning loss."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+
+        use_disc = self.discriminator is not None
+        n_demo = self.replay_buffer.n_demo_samples if isinstance(self.replay_buffer, DemoHerReplayBuffer) else 0
+        delta = self.current_gail_weight() if use_disc else 0.0
+        actor_losses, critic_losses, bc_losses, bc_accept, gail_rewards = [], [], [], [], []
+        disc_stats: list[dict[str, float]] = []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            if use_disc and self.n_disc_updates > 0 and self._n_updates % self.disc_train_freq == 0:
+                disc_stats.append(self._train_discriminator(self.n_disc_updates))
+
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            rewards = replay_data.rewards
+            if use_disc:
+                # Sample-time reward with the *current* discriminator (Algorithm 1), before the critic target.
+                disc_reward = self.discriminator_reward(replay_data)
+                gail_rewards.append(disc_reward.mean().item())
+                rewards = self._combine_rewards(rewards, disc_reward, delta)
+
+            with th.no_grad():
+                noise = replay_data.actions.clone().data.normal_(0, self.target_policy_noise)
+                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+                next_actions = (self.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
+                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
+                next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
+                target_q_values = rewards + (1 - replay_data.dones) * discounts * next_q_values
+
+            current_q_values = self.critic(replay_data.observations, replay_data.actions)
+            critic_loss = sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
+            assert isinstance(critic_loss, th.Tensor)
+            critic_losses.append(critic_loss.item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            if self._n_updates % self.policy_delay == 0:
+                pi = self.actor(replay_data.observations)
+                actor_loss = -self.critic.q1_forward(replay_data.observations, pi).mean()
+                if self.mode == "her_bc" and n_demo > 0:
+                    bc_loss, accepted = self._bc_loss(replay_data, pi, n_demo)
+                    actor_loss = actor_loss + self.bc_weight * bc_loss
+                    bc_losses.append(bc_loss.item())
+                    bc_accept.append(accepted)
+                actor_losses.append(actor_loss.item())
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
+
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+                polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+                polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if len(actor_losses) > 0:
+            self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        if use_disc:
+            self.logger.record("train/gail_weight", delta)
+            if gail_rewards:
+                self.logger.record("train/gail_reward_mean", np.mean(gail_rewards))
+            for key in disc_stats[0] if disc_stats else ():
+                self.logger.record(f"train/{key}", np.mean([s[key] for s in disc_stats]))
+        if bc_losses:
+            self.logger.record("train/bc_loss", np.mean(bc_losses))
+            self.logger.record("train/bc_q_filter_accept", np.mean(bc_accept))
+
+    def _bc_loss(self, data: DictReplayBufferSamples, pi: th.Tensor, n_demo: int) -> tuple[th.Tensor, float]:
+        """Nair et al. 2018: (1 / N_D) * sum over demo rows with Q(s, a_demo) > Q(s, pi(s)) of ||pi(s) - a_demo||^2.
+
+        The demonstration rows are the last ``n_demo`` rows of the batch (see ``DemoHerReplayBuffer.sample``).
+        """
+        demo_pi = pi[-n_demo:]
+        demo_actions = data.actions[-n_demo:]
+        sq_err = ((demo_pi - demo_actions) ** 2).sum(dim=-1, keepdim=True)
+        if self.bc_q_filter:
+            demo_obs = {key: value[-n_demo:] for key, value in data.observations.items()}
+            with th.no_grad():
+                q_demo = self.critic.q1_forward(demo_obs, demo_actions)
+                q_pi = self.critic.q1_forward(demo_obs, demo_pi)
+                mask = (q_demo > q_pi).float()
+        else:
+            mask = th.ones_like(sq_err)
+        return (mask * sq_err).sum() / n_demo, mask.mean().item()
+
+    def learn(
+        self: SelfGoalGAIL,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "GoalGAIL",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfGoalGAIL:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # ------------------------------------------------------------------ save / load
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "discriminator"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, torch_vars = super()._get_torch_save_params()
+        if self.discriminator is not None:
+            state_dicts = [*state_dicts, "discriminator", "discriminator.optimizer"]
+        return state_dicts, torch_vars
+
+
+def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}: expected one of {choices}")

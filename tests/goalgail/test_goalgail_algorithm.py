@@ -1,0 +1,187 @@
+"""GoalGAIL on FetchReach-v4: every mode learns without error, save/load, determinism, n_envs, callbacks, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from goalgail_helpers import fetch_reach_action, record_fetch_reach
+from stable_baselines3 import DDPG, HerReplayBuffer
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_goalgan.demos.dataset import DemonstrationError
+from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
+
+th.set_num_threads(1)
+ENV_ID = "FetchReach-v4"
+# Small and fast: the tests check the plumbing, not the final performance.
+FAST = dict(
+    learning_starts=100,
+    batch_size=32,
+    demo_batch_size=16,
+    buffer_size=2_000,
+    train_freq=(1, "episode"),
+    gradient_steps=10,
+    policy_kwargs=dict(net_arch=[32, 32]),
+    disc_net_arch=(32, 32),
+    device="cpu",
+)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return record_fetch_reach(5, seed=1000)
+
+
+@pytest.mark.parametrize("mode", ["goalgail", "gail", "her", "her_bc"])
+def test_learn_every_mode(mode: str, demos) -> None:
+    given = None if mode == "her" else demos
+    model = GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=given, mode=mode, seed=0, **FAST)
+    model.learn(250)
+    logged = model.logger.name_to_value
+    assert model.num_timesteps == 250 and "train/critic_loss" in logged
+    if mode in ("goalgail", "gail"):
+        for key in ("disc_loss", "disc_acc_expert", "disc_acc_gen", "disc_entropy", "gail_reward_mean", "gail_weight"):
+            assert np.isfinite(logged[f"train/{key}"]), key
+        assert model.discriminator is not None
+    else:
+        assert model.discriminator is None
+    if mode == "gail":
+        assert model.replay_buffer.her_ratio == 0.0
+    if mode == "her_bc":
+        assert "train/bc_loss" in logged
+    assert isinstance(model.replay_buffer, DemoHerReplayBuffer)
+    assert model.replay_buffer.n_demo_samples == (0 if mode == "her" else 16)
+
+
+def test_her_mode_equals_sb3_ddpg_her() -> None:
+    kwargs = dict(learning_starts=100, batch_size=32, policy_kwargs=dict(net_arch=[32, 32]), seed=3, device="cpu")
+    kwargs.update(train_freq=(1, "episode"), gradient_steps=5)
+    sb3 = DDPG("MultiInputPolicy", ENV_ID, replay_buffer_class=HerReplayBuffer, **kwargs).learn(200)
+    ours = GoalGAIL("MultiInputPolicy", ENV_ID, mode="her", **kwargs).learn(200)
+    for (name, a), (_, b) in zip(sb3.policy.state_dict().items(), ours.policy.state_dict().items()):
+        assert th.equal(a, b), name
+
+
+def _params(model: GoalGAIL) -> list[th.Tensor]:
+    tensors = list(model.policy.state_dict().values())
+    if model.discriminator is not None:
+        tensors += list(model.discriminator.state_dict().values())
+    return tensors
+
+
+def test_seeded_runs_are_identical(demos) -> None:
+    runs = [GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, seed=5, **FAST).learn(200) for _ in range(2)]
+    for a, b in zip(_params(runs[0]), _params(runs[1])):
+        assert th.equal(a, b)
+
+
+def test_save_load_round_trip(tmp_path, demos) -> None:
+    model = GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, disc_input="s_a_g", seed=1, **FAST).learn(200)
+    path = tmp_path / "goalgail.zip"
+    model.save(path)
+    loaded = GoalGAIL.load(path, env=make_vec_env(ENV_ID, n_envs=1), device="cpu")
+    assert loaded.mode == "goalgail" and loaded.disc_input == "s_a_g" and loaded.discriminator is not None
+    env = make_vec_env(ENV_ID, n_envs=1, seed=9)
+    obs = env.reset()
+    for _ in range(5):
+        a1, _ = model.predict(obs, deterministic=True)
+        a2, _ = loaded.predict(obs, deterministic=True)
+        np.testing.assert_array_equal(a1, a2)
+        obs, *_ = env.step(a1)
+    agent, expert = model.replay_buffer.sample_discriminator(16, 16)
+    for batch in (agent, expert):
+        with th.no_grad():
+            l1 = model.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+            l2 = loaded.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+        assert th.equal(l1, l2)
+    opt1, opt2 = model.discriminator.optimizer.state_dict(), loaded.discriminator.optimizer.state_dict()
+    assert opt1["state"].keys() == opt2["state"].keys() and len(opt1["state"]) > 0
+    for key in opt1["state"]:
+        assert th.equal(opt1["state"][key]["exp_avg"], opt2["state"][key]["exp_avg"])
+    # the loaded model has its demonstrations back and keeps training
+    assert loaded.replay_buffer.n_demo_samples == 16
+    loaded.learn(150)
+
+
+def test_n_envs_eval_callback_progress_bar(tmp_path, demos) -> None:
+    env = make_vec_env(ENV_ID, n_envs=2, seed=0)
+    kwargs = {**FAST, "train_freq": 10}
+    model = GoalGAIL("MultiInputPolicy", env, demonstrations=demos, seed=0, **kwargs)
+    eval_cb = EvalCallback(make_vec_env(ENV_ID, n_envs=1), eval_freq=100, n_eval_episodes=2, log_path=str(tmp_path))
+    model.learn(300, callback=eval_cb, progress_bar=True)
+    assert model.num_timesteps == 300 and eval_cb.last_mean_reward <= 0
+    assert len(eval_cb.evaluations_results) >= 1
+
+
+def test_demonstrations_from_path_and_buffer_kwargs(tmp_path, demos) -> None:
+    path = tmp_path / "demos.npz"
+    demos.save(path)
+    model = GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=str(path), seed=0, **FAST)
+    assert model.demonstrations.n_episodes == 5
+    model = GoalGAIL(
+        "MultiInputPolicy", ENV_ID, replay_buffer_kwargs=dict(demonstrations=demos, n_sampled_goal=2), seed=0, **FAST
+    )
+    assert model.replay_buffer.demonstrations is demos and "demonstrations" not in model.replay_buffer_kwargs
+    assert model.replay_buffer.her_ratio == pytest.approx(2 / 3)
+
+
+def test_gail_weight_schedules(demos) -> None:
+    model = GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, anneal_every=100, seed=0, **FAST)
+    model.num_timesteps = 250
+    assert model.current_gail_weight() == pytest.approx(0.9**2)
+    model.gail_weight_schedule, model.gail_weight_anneal_epochs = "linear", 4
+    assert model.current_gail_weight() == pytest.approx(0.5)
+    model.gail_weight_schedule = "constant"
+    assert model.current_gail_weight() == 1.0
+    model.gail_weight_schedule = lambda epoch: 0.1 * epoch
+    assert model.current_gail_weight() == pytest.approx(0.2)
+    env_r, disc_r = th.full((3, 1), -1.0), th.full((3, 1), -0.5)
+    assert th.allclose(model._combine_rewards(env_r, disc_r, 0.25), th.full((3, 1), -0.875))
+    model.gail_reward_combine = "add"
+    assert th.allclose(model._combine_rewards(env_r, disc_r, 0.25), th.full((3, 1), -1.125))
+
+
+def test_bad_inputs(demos) -> None:
+    with pytest.raises(ValueError, match="unknown mode"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, mode="bc")
+    for mode in ("goalgail", "gail", "her_bc"):
+        with pytest.raises(ValueError, match="needs demonstrations"):
+            GoalGAIL("MultiInputPolicy", ENV_ID, mode=mode, **FAST)
+    state_only = record_fetch_reach(1, with_actions=False)
+    with pytest.raises(ValueError, match="state-only"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=state_only, mode="her_bc", **FAST)
+    with pytest.raises(ValueError, match="s_a_g"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=state_only, disc_input="s_a_g", **FAST)
+    with pytest.raises(ValueError, match="unknown gail_reward_kind"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, gail_reward_kind="exp")
+    with pytest.raises(ValueError, match="twice"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, replay_buffer_kwargs=dict(demonstrations=demos))
+    with pytest.raises(ValueError, match="n_sampled_goal"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demos, mode="gail", replay_buffer_kwargs=dict(n_sampled_goal=4))
+    with pytest.raises(DemonstrationError, match="do not match"):
+        GoalGAIL("MultiInputPolicy", "FetchPush-v4", demonstrations=demos, **FAST)
+    with pytest.raises(TypeError, match="demonstrations must be"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=42)
+    with pytest.raises(ValueError, match="goal env"):
+        GoalGAIL("MlpPolicy", "Pendulum-v1", mode="her")
+    with pytest.warns(UserWarning, match="ignored"):
+        GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, mode="her", **FAST)
+
+
+def _success_rate(model: GoalGAIL, n: int = 20) -> float:
+    env = make_vec_env(ENV_ID, n_envs=1, seed=500)
+    successes = []
+    obs = env.reset()
+    while len(successes) < n:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, dones, infos = env.step(action)
+        if dones[0]:
+            successes.append(float(infos[0]["is_success"]))
+    return float(np.mean(successes))
+
+
+def test_expert_helper_solves_fetch_reach(demos) -> None:
+    assert demos.success.all()
+    assert fetch_reach_action({"desired_goal": np.ones(3), "observation": np.zeros(10)}).shape == (4,)
