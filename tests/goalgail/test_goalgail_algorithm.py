@@ -9,6 +9,8 @@ from goalgail_helpers import fetch_reach_action, record_fetch_reach
 from stable_baselines3 import DDPG, HerReplayBuffer
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_goalgan.demos.dataset import DemonstrationError
 from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
@@ -170,12 +172,12 @@ def test_bad_inputs(demos) -> None:
         GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, mode="her", **FAST)
 
 
-def _success_rate(model: GoalGAIL, n: int = 20) -> float:
+def _success_rate(model: GoalGAIL, normalizer: VecNormalize, n: int = 20) -> float:
     env = make_vec_env(ENV_ID, n_envs=1, seed=500)
     successes = []
     obs = env.reset()
     while len(successes) < n:
-        action, _ = model.predict(obs, deterministic=True)
+        action, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
         obs, _, dones, infos = env.step(action)
         if dones[0]:
             successes.append(float(infos[0]["is_success"]))
@@ -185,3 +187,34 @@ def _success_rate(model: GoalGAIL, n: int = 20) -> float:
 def test_expert_helper_solves_fetch_reach(demos) -> None:
     assert demos.success.all()
     assert fetch_reach_action({"desired_goal": np.ones(3), "observation": np.zeros(10)}).shape == (4,)
+
+
+@pytest.mark.slow
+def test_goalgail_learns_fetch_reach_from_five_demos(demos) -> None:
+    """1500 env steps (~20 s on one core): success from ~0 to >= 0.5 (observed: 1.0).
+
+    The observations go through VecNormalize (as HER's normaliser in the original): the buffer stores raw
+    observations and normalises them at sample time, demos included (the ``_normalize_obs`` path).
+    """
+    venv = VecNormalize(make_vec_env(ENV_ID, n_envs=1, seed=0), norm_reward=False, clip_obs=5.0)
+    model = GoalGAIL(
+        "MultiInputPolicy",
+        venv,
+        demonstrations=demos,
+        gail_reward_combine="add",
+        learning_starts=100,
+        batch_size=128,
+        demo_batch_size=32,
+        tau=0.05,
+        gamma=0.98,
+        policy_kwargs=dict(net_arch=[64, 64]),
+        disc_net_arch=(64, 64),
+        action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)),
+        seed=0,
+        device="cpu",
+    )
+    before = _success_rate(model, venv)
+    model.learn(1500)
+    after = _success_rate(model, venv)
+    assert before <= 0.1 and after >= 0.5, (before, after)
+    assert model.logger.name_to_value["train/disc_acc_expert"] > 0.5
