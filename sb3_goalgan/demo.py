@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
         total_env_steps=args.steps,
         eval_every=args.eval_every,
-        callback_kwargs=dict(n_goals=50, steps_per_iteration=2_500, label_source="episodes", n_rollouts=0),
+        # c = 1, the original code's generator target: see benchmarks/goalgan_coverage.py for the measurement.
+        callback_kwargs=dict(n_goals=50, steps_per_iteration=2_500, label_source="episodes", n_rollouts=0,
+                             gan_kwargs=dict(c=1.0)),
         adapter_kwargs={"start_cell": "first_free"} if "Maze" in args.env else None,
         csv_path=csv_path,
         on_eval=picture,

@@ -1,0 +1,160 @@
+"""Goal GAN coverage benchmark: every method, same learner, same budget (all env steps, labelling included).
+
+One job = one (env, method, seed). Each job appends rows ``method,env,seed,env_steps,coverage`` to its own CSV in
+``benchmarks/results/goalgan/`` and writes a JSON summary (labelling share of env steps, curriculum share of
+wall time, the command); a job whose JSON exists is skipped, so an interrupted suite resumes.
+
+Examples::
+
+    python benchmarks/goalgan_coverage.py --suite pointmass --dims 2 3 4 5 6 --methods goalgan uniform --seeds 0
+    python benchmarks/goalgan_coverage.py --suite umaze_trpo --methods goalgan uniform_feasible oracle --seeds 0
+    python benchmarks/goalgan_coverage.py --plot   # only (re)draw the plots from the CSVs
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import shlex
+import sys
+import time
+from typing import Any
+
+import torch as th
+
+from sb3_goalgan.goalgan.callback import METHODS
+from sb3_goalgan.goalgan.experiment import run_curriculum
+
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "goalgan")
+
+# Learner and curriculum settings per suite. Labels come from the training episodes (free) topped up with one
+# extra rollout per goal; the oracle's rejection sampling pays for its own rollouts.
+# GAN: c = 1 (the original code's generator target). With the paper's c = 0 the generator drifted to a corner of
+# the 2-D point mass's goal box, outside the feasible slab (7.5% of goals feasible, coverage 0.29 after 185k env
+# steps), because D(g) = 0 is also met far from the data; c = 1 reached coverage 1.0 after 107k env steps.
+GAN = dict(c=1.0)
+SUITES: dict[str, dict[str, Any]] = {
+    "pointmass": dict(
+        learner="trpo",
+        total_env_steps=1_000_000,
+        eval_every=100_000,
+        learner_kwargs=dict(n_steps=10_000, batch_size=1000),
+        callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="both", n_rollouts=1,
+                             gan_iterations=200, init_gan_iterations=500, init_episodes=20, gan_kwargs=GAN),
+    ),
+    "umaze_trpo": dict(
+        env="PointMaze_UMaze-v3",
+        learner="trpo",
+        total_env_steps=1_000_000,
+        eval_every=100_000,
+        learner_kwargs=dict(n_steps=20_000, batch_size=1000),
+        adapter_kwargs=dict(start_cell="first_free"),
+        callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="episodes", n_rollouts=0,
+                             gan_iterations=200, init_gan_iterations=500, init_episodes=10, gan_kwargs=GAN),
+    ),
+    "umaze_sac": dict(
+        env="PointMaze_UMaze-v3",
+        learner="sac_her",
+        total_env_steps=80_000,
+        eval_every=10_000,
+        adapter_kwargs=dict(start_cell="first_free"),
+        callback_kwargs=dict(n_goals=50, steps_per_iteration=2_500, label_source="episodes", n_rollouts=0,
+                             gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN),
+    ),
+}
+
+# Paper reference points (Florensa et al. 2018): N-dim point mass coverage after 100 outer iterations.
+PAPER_POINTMASS = {
+    "goalgan": {2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0, 6: 0.9},
+    "uniform": {2: 0.58, 3: 0.13, 4: 0.05, 5: 0.0, 6: 0.0},
+    "fit_all": {2: 0.99, 3: 0.85, 4: 0.42, 5: 0.33, 6: 0.13},
+}
+
+
+def job_name(suite: str, env_id: str, method: str, seed: int) -> str:
+    return f"{suite}__{env_id.replace('/', '_')}__{method}__s{seed}"
+
+
+def run_job(suite: str, env_id: str, method: str, seed: int, steps: int | None, verbose: int) -> None:
+    cfg = SUITES[suite]
+    name = job_name(suite, env_id, method, seed)
+    csv_path, json_path = os.path.join(RESULTS, name + ".csv"), os.path.join(RESULTS, name + ".json")
+    if os.path.exists(json_path):
+        print(f"skip {name} (done)")
+        return
+    if os.path.exists(csv_path):
+        os.remove(csv_path)  # an interrupted job restarts from scratch
+    print(f"run {name}", flush=True)
+    start = time.time()
+    run = run_curriculum(
+        env_id,
+        method=method,
+        learner=cfg["learner"],
+        seed=seed,
+        total_env_steps=steps or cfg["total_env_steps"],
+        eval_every=cfg["eval_every"],
+        callback_kwargs=cfg["callback_kwargs"],
+        learner_kwargs=cfg.get("learner_kwargs"),
+        adapter_kwargs=cfg.get("adapter_kwargs"),
+        csv_path=csv_path,
+        verbose=verbose,
+    )
+    summary = {"suite": suite, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
+               **run.summary(), "elapsed_seconds": time.time() - start,
+               "command": "python " + " ".join(shlex.quote(a) for a in sys.argv)}
+    with open(json_path, "w") as f:
+        json.dump(summary, f, indent=2)
+    print(json.dumps(summary), flush=True)
+
+
+def plot_all() -> None:
+    from sb3_goalgan.plotting import plot_curves
+
+    csvs = sorted(glob.glob(os.path.join(RESULTS, "*.csv")))
+    groups: dict[tuple[str, str], list[str]] = {}
+    for path in csvs:
+        suite, env_id = os.path.basename(path).split("__")[:2]
+        groups.setdefault((suite, env_id), []).append(path)
+    for (suite, env_id), paths in groups.items():
+        reference = None
+        if suite == "pointmass":
+            n = int(env_id.split("PointMass")[1][0])
+            reference = {f"paper {m}": v[n] for m, v in PAPER_POINTMASS.items()}
+        out = os.path.join(RESULTS, f"{suite}__{env_id}.png")
+        fig = plot_curves(paths, metric="coverage", out=out, reference=reference,
+                          title=f"{env_id} ({SUITES[suite]['learner']}): coverage vs env steps")
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        print(f"wrote {out}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--suite", choices=sorted(SUITES), default="pointmass")
+    parser.add_argument("--dims", type=int, nargs="+", default=[2], help="point-mass dimensions (pointmass suite)")
+    parser.add_argument("--methods", nargs="+", default=["goalgan", "uniform"], choices=METHODS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--steps", type=int, default=None, help="override the suite's env-step budget")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--plot", action="store_true", help="only draw the plots")
+    parser.add_argument("--verbose", type=int, default=1)
+    parser.add_argument("--results", default=RESULTS, help="folder for the CSV / JSON / PNG files")
+    args = parser.parse_args()
+    globals()["RESULTS"] = args.results
+    os.makedirs(RESULTS, exist_ok=True)
+    if not args.plot:
+        th.set_num_threads(args.threads)
+        envs = ([f"sb3_goalgan/PointMass{n}D-v0" for n in args.dims] if args.suite == "pointmass"
+                else [SUITES[args.suite]["env"]])
+        for env_id in envs:
+            for method in args.methods:
+                for seed in args.seeds:
+                    run_job(args.suite, env_id, method, seed, args.steps, args.verbose)
+    plot_all()
+
+
+if __name__ == "__main__":
+    main()
