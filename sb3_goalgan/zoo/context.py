@@ -1,0 +1,46 @@
+"""What the zoo callbacks need to know about the rl-zoo3 run they belong to.
+
+rl-zoo3 builds the YAML's ``callback`` entries from their kwargs alone, before the model exists, so a callback
+cannot be told the run folder, the ``--seed`` or the env id. The launcher's hook on ``ExperimentManager`` records
+the manager of the run being set up here; the callbacks of :mod:`sb3_goalgan.zoo.callbacks` read it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: The ``rl_zoo3.exp_manager.ExperimentManager`` of the run being set up or trained (None outside the launcher).
+experiment: Any = None
+#: The Goal GAN curriculum callback of that run, if any (the coverage callback adds its env steps).
+curriculum: Any = None
+
+
+def set_experiment(manager: Any) -> None:
+    global experiment, curriculum
+    experiment = manager
+    curriculum = None
+
+
+def run_folder() -> str | None:
+    """The run's log folder (``<log-folder>/<algo>/<env>_<n>``), None outside a run or during ``--optimize``."""
+    if experiment is None or getattr(experiment, "optimize_hyperparameters", False):
+        return None
+    return str(experiment.save_path)
+
+
+def env_id() -> str | None:
+    return None if experiment is None else str(experiment.env_name.gym_id)
+
+
+def env_kwargs(eval_env: bool = True) -> dict[str, Any]:
+    if experiment is None:
+        return {}
+    # rl-zoo3 2.9.2 leaves eval_env_kwargs at {} when env_kwargs come from the YAML file and none from the
+    # command line (it only aliases them before reading the file): fall back on env_kwargs then.
+    if eval_env and getattr(experiment, "_eval_env_kwargs_args", None) is not None:
+        return dict(experiment.eval_env_kwargs or {})
+    return dict(experiment.env_kwargs or {})
+
+
+def seed() -> int | None:
+    return None if experiment is None else experiment.seed

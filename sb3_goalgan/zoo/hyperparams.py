@@ -1,0 +1,27 @@
+"""Optuna samplers for rl-zoo3's ``--optimize`` (registered in ``rl_zoo3.hyperparams_opt`` by the launcher)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def sample_goalgail_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """rl-zoo3's TD3/DDPG search space plus goalGAIL's own knobs; ``replay_buffer_kwargs`` (the demonstrations)
+    are left as the YAML sets them."""
+    from rl_zoo3.hyperparams_opt import sample_td3_params
+
+    hyperparams = sample_td3_params(trial, n_actions, n_envs, {**additional_args, "using_her_replay_buffer": False})
+    hyperparams["gail_weight_decay"] = trial.suggest_float("gail_weight_decay", 0.8, 0.99)
+    hyperparams["gail_reward_scale"] = trial.suggest_float("gail_reward_scale", 0.01, 1.0, log=True)
+    hyperparams["demo_batch_size"] = trial.suggest_categorical("demo_batch_size", [32, 64, 96, 128])
+    return hyperparams
+
+
+def convert_goalgail_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
+    """Trial params (as stored by Optuna) -> GoalGAIL kwargs, for ``--trial-id`` / ``load_trial``."""
+    from rl_zoo3.hyperparams_opt import convert_offpolicy_params
+
+    params = dict(sampled_params)
+    params.pop("noise_type", None)
+    params.pop("noise_std", None)
+    return convert_offpolicy_params(params)

@@ -1,0 +1,81 @@
+# Goal GAN with SAC + HER (off-policy learner), rl-zoo3 schema; see goalgan_trpo.yml for how the curriculum
+# (env_wrapper + callback) and its baselines (--goal-method) work.
+#
+#   python -m sb3_goalgan.zoo train --algo sac --env PointMaze_UMaze-v3 -conf zoo_configs/goalgan_sac.yml
+#
+# Settings: the umaze_sac suite of benchmarks/goalgan_coverage.py (labels from the training episodes only).
+
+sb3_goalgan/PointMass2D-v0: &pointmass
+  n_timesteps: !!float 1e5
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+  env_wrapper:
+    - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        adapter_kwargs: &pointmass_adapter {}
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(n_sampled_goal=4, goal_selection_strategy='future')"
+  learning_starts: 1000
+  batch_size: 256
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  callback:
+    - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        method: goalgan
+        n_goals: 50
+        steps_per_iteration: 2500
+        label_source: episodes
+        n_rollouts: 0
+        gan_iterations: 100
+        init_gan_iterations: 300
+        init_episodes: 5
+        gan_kwargs: {c: 1.0}
+        adapter_kwargs: *pointmass_adapter
+    - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
+        eval_freq: 10000
+        n_rollouts: 1
+        adapter_kwargs: *pointmass_adapter
+
+sb3_goalgan/PointMass3D-v0: *pointmass
+sb3_goalgan/PointMass4D-v0: *pointmass
+sb3_goalgan/PointMass5D-v0: *pointmass
+sb3_goalgan/PointMass6D-v0: *pointmass
+
+PointMaze_UMaze-v3: &maze
+  n_timesteps: !!float 8e4
+  policy: 'MultiInputPolicy'
+  env_kwargs:
+    continuing_task: False
+    max_episode_steps: 300
+  monitor_kwargs: "dict(info_keywords=('success',))"
+  env_wrapper:
+    - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        adapter_kwargs: &maze_adapter
+          start_cell: first_free
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(n_sampled_goal=4, goal_selection_strategy='future')"
+  learning_starts: 1000
+  batch_size: 256
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  callback:
+    - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        method: goalgan
+        n_goals: 50
+        steps_per_iteration: 2500
+        label_source: episodes
+        n_rollouts: 0
+        gan_iterations: 100
+        init_gan_iterations: 300
+        init_episodes: 5
+        gan_kwargs: {c: 1.0}
+        adapter_kwargs: *maze_adapter
+    - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
+        eval_freq: 10000
+        n_rollouts: 1
+        adapter_kwargs: *maze_adapter
+
+PointMaze_Medium-v3:
+  <<: *maze
+  n_timesteps: !!float 3e5
+
+AntMaze_UMaze-v5:
+  <<: *maze
+  n_timesteps: !!float 1e6

@@ -1,0 +1,94 @@
+# Goal GAN (Florensa et al., ICML 2018) with sb3-contrib TRPO (the paper's learner), rl-zoo3 schema.
+#
+#   python -m sb3_goalgan.zoo train --algo trpo --env sb3_goalgan/PointMass2D-v0 -conf zoo_configs/goalgan_trpo.yml
+#
+# Goal GAN is not an algorithm of its own: the curriculum is the env_wrapper (GoalCurriculumWrapper, which resets
+# episodes to the pushed goals) plus the callback (GoalGANCallback, which labels goals, trains the GAN and pushes
+# the next goal set). Its baselines are the same callback with another `method`:
+#   --goal-method uniform | uniform_feasible | uniform_l2 | fit_all | oracle   (launcher flag; it becomes a
+#   -params callback:[...] override, so the run's config.yml records the method)
+#
+# CoverageEvalCallback writes <run folder>/coverage.csv (method,env,seed,env_steps,coverage; env_steps = learner
+# steps + the curriculum's labelling rollouts) and logs eval/coverage. rl-zoo3's own EvalCallback (--eval-freq)
+# still writes evaluations.npz (the env's own goal distribution) for rl_zoo3.plots.all_plots.
+#
+# Settings: those of benchmarks/goalgan_coverage.py (GAN c = 1, measured there). Mazes: continuing_task False
+# and a 300-step horizon, start in the first free cell (the U-maze's end), in the wrapper, the callback's label
+# env and the coverage env alike (YAML anchors keep the three adapter_kwargs equal).
+
+sb3_goalgan/PointMass2D-v0: &pointmass
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+  env_wrapper:
+    - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        adapter_kwargs: &pointmass_adapter {}
+  n_steps: 10000
+  batch_size: 1000
+  gamma: 0.99
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  callback:
+    - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        method: goalgan
+        n_goals: 200
+        steps_per_iteration: 20000
+        label_source: both
+        n_rollouts: 1
+        gan_iterations: 200
+        init_gan_iterations: 500
+        init_episodes: 20
+        gan_kwargs: {c: 1.0}
+        adapter_kwargs: *pointmass_adapter
+    - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
+        eval_freq: 100000
+        n_rollouts: 1
+        adapter_kwargs: *pointmass_adapter
+
+sb3_goalgan/PointMass3D-v0: *pointmass
+sb3_goalgan/PointMass4D-v0: *pointmass
+sb3_goalgan/PointMass5D-v0: *pointmass
+sb3_goalgan/PointMass6D-v0: *pointmass
+
+PointMaze_UMaze-v3: &maze
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  env_kwargs: &maze_env
+    continuing_task: False
+    max_episode_steps: 300
+  # Mazes report info["success"] (the Monitor sits inside the curriculum wrapper, which adds is_success).
+  monitor_kwargs: "dict(info_keywords=('success',))"
+  env_wrapper:
+    - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        adapter_kwargs: &maze_adapter
+          start_cell: first_free
+  n_steps: 20000
+  batch_size: 1000
+  gamma: 0.99
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  callback:
+    - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        method: goalgan
+        n_goals: 200
+        steps_per_iteration: 20000
+        label_source: episodes
+        n_rollouts: 0
+        gan_iterations: 200
+        init_gan_iterations: 500
+        init_episodes: 10
+        gan_kwargs: {c: 1.0}
+        adapter_kwargs: *maze_adapter
+    - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
+        eval_freq: 100000
+        n_rollouts: 1
+        adapter_kwargs: *maze_adapter
+
+PointMaze_Medium-v3:
+  <<: *maze
+  n_timesteps: !!float 2e6
+
+AntMaze_UMaze-v5:
+  <<: *maze
+  n_timesteps: !!float 5e6
+  n_steps: 50000
+  batch_size: 5000
+  policy_kwargs: "dict(net_arch=[128, 128])"
