@@ -21,7 +21,6 @@ The baselines run through the same loop, chosen by ``method``:
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any
 
@@ -34,6 +33,7 @@ from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
 from sb3_goalgan.goalgan.labels import check_success_bounds, difficulty_labels, goid_labels, success_per_goal
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
+from sb3_goalgan.goals.base import make_registered_env
 from sb3_goalgan.goals.coverage import evaluate_coverage
 
 METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
@@ -148,9 +148,7 @@ class GoalGANCallback(BaseCallback):
             spec = self.training_env.get_attr("spec", indices=[0])[0]
             if spec is None:
                 raise ValueError("the training env has no spec: pass label_env to GoalGANCallback")
-            # The spec lists the wrappers applied after gym.make (SB3's Monitor, ours), which gymnasium cannot
-            # re-create: rebuild the registered env alone.
-            env = gym.make(dataclasses.replace(spec, additional_wrappers=()))
+            env = make_registered_env(spec)
         elif isinstance(env, str):
             env = gym.make(env)
         if not isinstance(env, GoalCurriculumWrapper):

@@ -91,3 +91,12 @@ def rewrap_observation(env: gym.Env, obs: dict[str, np.ndarray]) -> dict[str, np
         if isinstance(wrapper, gym.ObservationWrapper):
             obs = wrapper.observation(obs)
     return obs
+
+
+def make_registered_env(spec: gym.envs.registration.EnvSpec) -> gym.Env:
+    """A fresh copy of the *registered* env of ``spec`` (its kwargs and time limit), without the wrappers applied
+    after ``gym.make`` (SB3's Monitor, the curriculum wrapper): gymnasium records them in the spec but cannot
+    re-create wrappers that do not record their constructor arguments."""
+    import dataclasses
+
+    return gym.make(dataclasses.replace(spec, additional_wrappers=()))

@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_goalgan.envs.point_mass import PointMassEnv
-from sb3_goalgan.goals.base import GoalAdapter, unwrapped_chain
+from sb3_goalgan.goals.base import GoalAdapter, make_registered_env, unwrapped_chain
 
 #: A policy: an SB3 model (anything with ``predict(obs, deterministic=...)``) or ``obs_batch -> actions``.
 PolicyLike = Any
@@ -114,7 +114,8 @@ def _lockstep_envs(env: gym.Env, n_envs: int | None) -> list[gym.Env]:
         )
     copies = _EVAL_COPIES.setdefault(env, [])
     while len(copies) < n_envs - 1:
-        copies.append(gym.make(env.spec))
+        # The wrappers are all transparent (checked above), so the registered env alone behaves the same.
+        copies.append(make_registered_env(env.spec))
     return [env, *copies[: n_envs - 1]]
 
 

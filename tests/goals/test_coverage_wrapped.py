@@ -1,0 +1,35 @@
+"""Coverage on envs wrapped the way SB3 wraps them (Monitor, the curriculum wrapper)."""
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+from stable_baselines3.common.monitor import Monitor
+
+from sb3_goalgan.goalgan.experiment import make_curriculum_env
+from sb3_goalgan.goals import make_adapter
+from sb3_goalgan.goals.coverage import evaluate_coverage
+
+gym.register_envs(gymnasium_robotics)
+
+
+def test_lockstep_coverage_on_monitor_wrapped_maze():
+    # Gymnasium records Monitor in the spec but cannot re-create it: the lockstep copies must be made without it.
+    env = Monitor(gym.make("PointMaze_Open-v3", continuing_task=False, max_episode_steps=20))
+    adapter = make_adapter(env)
+    goals = adapter.feasible_goals()[:20]
+    result = evaluate_coverage(lambda obs: np.zeros((len(obs["observation"]), 2), np.float32), env,
+                               adapter=adapter, goals=goals)
+    assert result.per_goal.shape == (20,)
+    assert 0.0 <= result.coverage <= 1.0
+
+
+def test_coverage_on_inner_env_of_a_curriculum_copy():
+    vec = make_curriculum_env("PointMaze_UMaze-v3", n_envs=1, seed=0, adapter_kwargs={"start_cell": "first_free"})
+    inner = vec.envs[0].env
+    adapter = make_adapter(inner, start_cell="first_free")
+    goals = adapter.feasible_goals()
+    assert len(goals) == 112
+    result = evaluate_coverage(lambda obs: np.zeros((len(obs["observation"]), 2), np.float32), inner,
+                               adapter=adapter, goals=goals[:32], max_steps=5)
+    # Standing still from the first free cell reaches only goals within 0.45 of the (noisy) start.
+    assert result.coverage < 0.3
