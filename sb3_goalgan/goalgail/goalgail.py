@@ -63,8 +63,16 @@ class GoalGAIL(DDPG):
     (expert relabelling, Sec. 4.2). In the ``goalgail`` and ``gail`` modes the reward of every row is
     replaced, at sample time and with the current discriminator, by
 
+    * ``gail_reward_combine="add"`` (the released code, the default): ``r = r_env + delta * f(D)``
     * ``gail_reward_combine="mix"`` (Algorithm 1 of the paper): ``r = (1 - delta) * r_env + delta * f(D)``
-    * ``gail_reward_combine="add"`` (the released code): ``r = r_env + delta * f(D)``
+
+    ``"add"`` is the default because it is the one that learned in a small budget. FetchReach-v4, 10 scripted
+    demos, 2500 env steps, 2 seeds, deterministic success over 20 episodes (``benchmarks/goalgail_tuning.py``,
+    ``benchmarks/results/goalgail/tuning_fetchreach.md``): ``add`` + VecNormalize 1.00 / 1.00, ``mix`` +
+    VecNormalize 0.35 / 0.35, without VecNormalize ``add`` 0.00 / 0.20 and ``mix`` 0.00 / 0.00. With ``mix`` and
+    delta_0 = 1 the sparse env reward is switched off at first (weight 1 - delta), so the agent learns only from
+    f(D) until delta has decayed. Normalise the observations (``VecNormalize(norm_obs=True, norm_reward=False)``,
+    the counterpart of the original's normaliser): without it neither combination learned.
 
     where ``f(D) = clip(gail_reward_scale * f_kind(D(s, a|s', g)))`` and ``delta`` is annealed so the agent can
     outgrow the demonstrator. An annealing **epoch** is ``anneal_every`` environment steps, counted over all
@@ -104,7 +112,7 @@ class GoalGAIL(DDPG):
         ``"logit"``
     :param gail_reward_scale: Multiplies f(D) (0.1 in the original)
     :param gail_reward_clip: If set, f(D) (after scaling) is clipped to ``[-clip, clip]``
-    :param gail_reward_combine: ``"mix"`` (paper) or ``"add"`` (released code), see above
+    :param gail_reward_combine: ``"add"`` (released code, default) or ``"mix"`` (paper), see above
     :param gail_weight: delta_0, the initial weight of the discriminator reward
     :param gail_weight_schedule: ``"exponential"``, ``"linear"``, ``"constant"`` or a callable epoch -> delta
     :param gail_weight_decay: Per-epoch factor of the exponential schedule (0.9 as in the paper)
@@ -142,7 +150,7 @@ class GoalGAIL(DDPG):
         gail_reward_kind: str = "log_d",
         gail_reward_scale: float = 0.1,
         gail_reward_clip: float | None = None,
-        gail_reward_combine: str = "mix",
+        gail_reward_combine: str = "add",
         gail_weight: float = 1.0,
         gail_weight_schedule: str | Callable[[int], float] = "exponential",
         gail_weight_decay: float = 0.9,

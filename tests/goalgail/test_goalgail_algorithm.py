@@ -140,9 +140,10 @@ def test_gail_weight_schedules(demos) -> None:
     model.gail_weight_schedule = lambda epoch: 0.1 * epoch
     assert model.current_gail_weight() == pytest.approx(0.2)
     env_r, disc_r = th.full((3, 1), -1.0), th.full((3, 1), -0.5)
-    assert th.allclose(model._combine_rewards(env_r, disc_r, 0.25), th.full((3, 1), -0.875))
-    model.gail_reward_combine = "add"
+    assert model.gail_reward_combine == "add"  # the default (measured on FetchReach, see GoalGAIL's docstring)
     assert th.allclose(model._combine_rewards(env_r, disc_r, 0.25), th.full((3, 1), -1.125))
+    model.gail_reward_combine = "mix"
+    assert th.allclose(model._combine_rewards(env_r, disc_r, 0.25), th.full((3, 1), -0.875))
 
 
 def test_bad_inputs(demos) -> None:
