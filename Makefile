@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
-EXTRAS ?= test,zoo,progress
+EXTRAS ?= test,zoo,progress,ray
 
 .PHONY: install test lint demo clean
 

@@ -38,8 +38,8 @@ GAN = dict(c=1.0)
 SUITES: dict[str, dict[str, Any]] = {
     "pointmass": dict(
         learner="trpo",
-        total_env_steps=1_000_000,
-        eval_every=100_000,
+        total_env_steps=500_000,
+        eval_every=50_000,
         learner_kwargs=dict(n_steps=10_000, batch_size=1000),
         callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="both", n_rollouts=1,
                              gan_iterations=200, init_gan_iterations=500, init_episodes=20, gan_kwargs=GAN),
