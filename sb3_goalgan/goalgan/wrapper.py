@@ -13,7 +13,7 @@ from sb3_goalgan.goals.base import GoalAdapter
 REWARD_TYPES = ("env", "l2")
 
 
-class GoalCurriculumWrapper(gym.Wrapper):
+class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Resets each episode to a goal drawn uniformly from the current goal set and records its outcome.
 
     The curriculum (:class:`~sb3_goalgan.goalgan.callback.GoalGANCallback`) pushes goal sets with
@@ -40,7 +40,12 @@ class GoalCurriculumWrapper(gym.Wrapper):
         terminate_on_success: bool = True,
         adapter_kwargs: dict[str, Any] | None = None,
     ):
-        super().__init__(env)
+        # Recorded so gymnasium can re-create the wrapper from the env's spec; a given adapter object is not
+        # recorded (it belongs to this env), a re-created wrapper detects its own.
+        gym.utils.RecordConstructorArgs.__init__(
+            self, reward_type=reward_type, terminate_on_success=terminate_on_success, adapter_kwargs=adapter_kwargs
+        )
+        gym.Wrapper.__init__(self, env)
         self.adapter = adapter if adapter is not None else make_adapter(env, **(adapter_kwargs or {}))
         self.set_reward_type(reward_type)
         self.terminate_on_success = terminate_on_success
@@ -98,7 +103,8 @@ class GoalCurriculumWrapper(gym.Wrapper):
         assert self._goal is not None, "call reset() before step()"
         self._reached = self._reached or bool(self.adapter.success(obs["achieved_goal"], self._goal))
         if self.reward_type == "l2":
-            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+            reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        reward = float(reward)  # some robotics envs return numpy scalars; gymnasium's API wants a float
         if self.terminate_on_success and self._reached:
             terminated = True
         # SB3's Monitor reads is_success at the episode's end: report "reached at any step".

@@ -130,3 +130,57 @@ def test_tiny_curriculum_raises_coverage():
     assert before < 0.2
     assert after > before + 0.3
     assert run.curriculum_env_steps > 0 and run.rows[-1]["env_steps"] >= 40_000
+
+
+ROBOTICS_ENVS = [
+    ("PointMaze_UMaze-v3", dict(continuing_task=False), dict(start_cell="first_free")),
+    ("PointMaze_Medium-v3", dict(continuing_task=False), {}),
+    ("AntMaze_UMaze-v5", dict(continuing_task=False), dict(start_cell="first_free")),
+    ("FetchReach-v4", {}, {}),
+    ("FetchPickAndPlace-v4", {}, {}),
+]
+
+
+@pytest.mark.parametrize("env_id,env_kwargs,adapter_kwargs", ROBOTICS_ENVS)
+def test_wrapper_resets_to_pushed_goal_on_robotics_envs(env_id, env_kwargs, adapter_kwargs):
+    import gymnasium_robotics
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+
+    gym.register_envs(gymnasium_robotics)
+    env = GoalCurriculumWrapper(gym.make(env_id, **env_kwargs), adapter_kwargs=adapter_kwargs)
+    rng = np.random.default_rng(0)
+    goals = env.adapter.sample_feasible(rng, 5)
+    env.set_goals(goals)
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        assert any(np.allclose(obs["desired_goal"], g, atol=1e-6) for g in goals)
+        obs, *_ = env.step(env.action_space.sample())
+        assert any(np.allclose(obs["desired_goal"], g, atol=1e-6) for g in goals)  # the goal stays put
+    gym_check_env(env, skip_render_check=True)
+    sb3_check_env(env, warn=False, skip_render_check=True)
+
+
+def test_curriculum_logs_its_keys_with_progress_bar(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
+                         init_episodes=1, seed=0)
+    model.learn(512, callback=cb, progress_bar=True)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in ("goid_fraction", "buffer_size", "gan_d_loss", "gan_g_loss", "n_goals", "total_env_steps"):
+        assert f"curriculum/{key}" in header
+
+
+def test_seeded_curricula_are_identical():
+    def goals_after_training(seed):
+        env = make_vec_env(PM2, n_envs=1, seed=seed, wrapper_class=GoalCurriculumWrapper)
+        model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=seed)
+        cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5,
+                             init_gan_iterations=5, init_episodes=1, seed=seed)
+        model.learn(384, callback=cb)
+        return cb.goals
+
+    np.testing.assert_array_equal(goals_after_training(3), goals_after_training(3))
