@@ -51,7 +51,9 @@ SUITES: dict[str, dict[str, Any]] = {
         eval_every=100_000,
         learner_kwargs=dict(n_steps=20_000, batch_size=1000),
         adapter_kwargs=dict(start_cell="first_free"),
-        callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="episodes", n_rollouts=0,
+        # Labels from the training episodes alone (free): 40k steps of <= 300-step episodes give each of the 50
+        # goals >= 2.7 attempts, enough for a success estimate strictly between 0 and 1.
+        callback_kwargs=dict(n_goals=50, steps_per_iteration=40_000, label_source="episodes", n_rollouts=0,
                              gan_iterations=200, init_gan_iterations=500, init_episodes=10, gan_kwargs=GAN),
     ),
     "umaze_sac": dict(
@@ -60,7 +62,7 @@ SUITES: dict[str, dict[str, Any]] = {
         total_env_steps=80_000,
         eval_every=10_000,
         adapter_kwargs=dict(start_cell="first_free"),
-        callback_kwargs=dict(n_goals=50, steps_per_iteration=2_500, label_source="episodes", n_rollouts=0,
+        callback_kwargs=dict(n_goals=20, steps_per_iteration=10_000, label_source="episodes", n_rollouts=0,
                              gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN),
     ),
 }

@@ -59,7 +59,8 @@ def main(argv: list[str] | None = None) -> None:
         total_env_steps=args.steps,
         eval_every=args.eval_every,
         # c = 1, the original code's generator target: see benchmarks/goalgan_coverage.py for the measurement.
-        callback_kwargs=dict(n_goals=50, steps_per_iteration=2_500, label_source="episodes", n_rollouts=0,
+        # 20 goals and 5k steps (>= 16 episodes) per outer iteration: labels come from the training episodes.
+        callback_kwargs=dict(n_goals=20, steps_per_iteration=5_000, label_source="episodes", n_rollouts=0,
                              gan_kwargs=dict(c=1.0)),
         adapter_kwargs={"start_cell": "first_free"} if "Maze" in args.env else None,
         csv_path=csv_path,
