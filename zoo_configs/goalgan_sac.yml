@@ -20,8 +20,8 @@ sb3_goalgan/PointMass2D-v0: &pointmass
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
         method: goalgan
-        n_goals: 50
-        steps_per_iteration: 2500
+        n_goals: 20
+        steps_per_iteration: 10000
         label_source: episodes
         n_rollouts: 0
         gan_iterations: 100
@@ -58,8 +58,8 @@ PointMaze_UMaze-v3: &maze
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
         method: goalgan
-        n_goals: 50
-        steps_per_iteration: 2500
+        n_goals: 20
+        steps_per_iteration: 10000
         label_source: episodes
         n_rollouts: 0
         gan_iterations: 100

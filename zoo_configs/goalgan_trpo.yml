@@ -68,8 +68,8 @@ PointMaze_UMaze-v3: &maze
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
         method: goalgan
-        n_goals: 200
-        steps_per_iteration: 20000
+        n_goals: 50
+        steps_per_iteration: 40000
         label_source: episodes
         n_rollouts: 0
         gan_iterations: 200
