@@ -4,14 +4,15 @@ Question: does the paper's ``gail_reward_combine="mix"`` (r = (1 - delta) r_env 
 FetchReach in a small budget, or only the released code's ``"add"`` (r = r_env + delta f(D)), and does
 observation normalisation (VecNormalize, as HER's normaliser) matter?
 
-Grid: combine in {mix, add} x VecNormalize in {on, off} x seeds; 10 scripted-expert demos; the small learner of
-the FetchReach test in ``tests/goalgail`` (actor / critic / discriminator 64 x 64, batch 128 + 32 demo rows,
-**one gradient step per env step**) with the rest of ``goalgail_fetch.py``'s settings (gamma 0.98, tau 0.05,
-lr 1e-3, noise 0.2, HER k = 4); deterministic success over 20 episodes every 500 steps.
-Every run is written to ``tuning_fetchreach.json`` as soon as it ends (runs already there are skipped), and a
-markdown table to ``tuning_fetchreach.md``.
+Grid: combine in {mix, add} (and ``her``: the same learner without demos, a control) x VecNormalize in
+{on, off} x seeds; 10 scripted-expert demos; the small learner of the FetchReach test in ``tests/goalgail``
+(actor / critic / discriminator 64 x 64, batch 128 + 32 demo rows, **one gradient step per env step**) with the
+rest of ``goalgail_fetch.py``'s settings (gamma 0.98, tau 0.05, lr 1e-3, noise 0.2, HER k = 4); deterministic
+success over 20 episodes every 500 steps. Every run is written to ``tuning_fetchreach.json`` as soon as it ends
+(runs already there are skipped), and a markdown table to ``tuning_fetchreach.md``.
 
     python benchmarks/goalgail_tuning.py --steps 2500 --seeds 0 1
+    python benchmarks/goalgail_tuning.py --steps 2500 --seeds 0 1 --combines her --normalize on   # control
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2500)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    parser.add_argument("--combines", nargs="+", default=["mix", "add"])
+    parser.add_argument("--combines", nargs="+", default=["mix", "add"], choices=["mix", "add", "her"],
+                        help="her: control run, HER without demos")
     parser.add_argument("--normalize", nargs="+", default=["on", "off"], choices=["on", "off"])
     parser.add_argument("--gail-weight", type=float, default=1.0)
     parser.add_argument("--eval-every", type=int, default=500)
@@ -61,8 +63,11 @@ def main() -> None:
                 start = time.time()
                 venv = make_env(ENV, 1, seed, norm == "on")
                 eval_env = make_eval_env(ENV, 1_000_000 + seed, norm == "on")
-                model = make_model("goalgail", venv, demos, seed, algo_kwargs=dict(
-                    SMALL_LEARNER, gail_reward_combine=combine, gail_weight=args.gail_weight))
+                if combine == "her":  # control: the same learner without demos and discriminator
+                    model = make_model("her", venv, None, seed, algo_kwargs=SMALL_LEARNER)
+                else:
+                    model = make_model("goalgail", venv, demos, seed, algo_kwargs=dict(
+                        SMALL_LEARNER, gail_reward_combine=combine, gail_weight=args.gail_weight))
                 csv = os.path.join("/tmp", f"tuning_{combine}_{norm}_{seed}.csv")
                 if os.path.exists(csv):
                     os.remove(csv)
