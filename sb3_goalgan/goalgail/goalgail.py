@@ -66,19 +66,21 @@ class GoalGAIL(DDPG):
     * ``gail_reward_combine="add"`` (the released code, the default): ``r = r_env + delta * f(D)``
     * ``gail_reward_combine="mix"`` (Algorithm 1 of the paper): ``r = (1 - delta) * r_env + delta * f(D)``
 
-    ``"add"`` is the default because it is the one that learned in a small budget. FetchReach-v4, 10 scripted
-    demos, 2500 env steps, 2 seeds, deterministic success over 20 episodes (``benchmarks/goalgail_tuning.py``,
-    ``benchmarks/results/goalgail/tuning_fetchreach.md``): ``add`` + VecNormalize 1.00 / 1.00, ``mix`` +
-    VecNormalize 0.35 / 0.35, without VecNormalize ``add`` 0.00 / 0.20 and ``mix`` 0.00 / 0.00. With ``mix`` and
-    delta_0 = 1 the sparse env reward is switched off at first (weight 1 - delta), so the agent learns only from
-    f(D) until delta has decayed. Normalise the observations (``VecNormalize(norm_obs=True, norm_reward=False)``,
-    the counterpart of the original's normaliser): without it neither combination learned.
-
     where ``f(D) = clip(gail_reward_scale * f_kind(D(s, a|s', g)))`` and ``delta`` is annealed so the agent can
     outgrow the demonstrator. An annealing **epoch** is ``anneal_every`` environment steps, counted over all
     envs (``num_timesteps``): ``k = num_timesteps // anneal_every``; ``delta_k = gail_weight * decay**k``
     (``exponential``), ``gail_weight * max(0, 1 - k / gail_weight_anneal_epochs)`` (``linear``),
     ``gail_weight`` (``constant``), or ``schedule(k)`` for a callable.
+
+    ``"add"`` is the default because it is the one that learned in a small budget. FetchReach-v4, 10 scripted
+    demos, 2500 env steps, 2 seeds, deterministic success over 20 episodes (``benchmarks/goalgail_tuning.py``,
+    ``benchmarks/results/goalgail/tuning_fetchreach.md``): ``add`` + VecNormalize 1.00 / 1.00, ``mix`` +
+    VecNormalize 0.35 / 0.35, without VecNormalize ``add`` 0.00 / 0.20 and ``mix`` 0.00 / 0.00 (HER alone with
+    VecNormalize: 1.00 / 1.00; FetchReach needs no demos: the check shows ``mix`` slowing learning down, not
+    ``add`` speeding it up). With ``mix`` and delta_0 = 1 the sparse env reward is switched off at first
+    (weight 1 - delta), so the agent learns only from f(D) until delta has decayed. Normalise the observations
+    (``VecNormalize(norm_obs=True, norm_reward=False)``, the counterpart of the original's normaliser): without
+    it neither combination learned.
 
     The discriminator is trained ``n_disc_updates`` times every ``disc_train_freq`` gradient steps, on fresh
     balanced batches (``disc_batch_size`` agent and as many expert transitions, both relabelled like the
