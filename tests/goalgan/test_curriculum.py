@@ -184,3 +184,27 @@ def test_seeded_curricula_are_identical():
         return cb.goals
 
     np.testing.assert_array_equal(goals_after_training(3), goals_after_training(3))
+
+
+@pytest.mark.parametrize("learner", ["sac_her", "td3_her", "trpo"])
+def test_curriculum_with_off_policy_her_and_trpo(learner):
+    from sb3_contrib import TRPO
+    from stable_baselines3 import SAC, TD3, HerReplayBuffer
+
+    env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
+    if learner == "trpo":
+        model = TRPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
+    else:
+        cls = SAC if learner == "sac_her" else TD3
+        # learning_starts must exceed n_envs x episode length so HER has finished episodes to relabel.
+        model = cls("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, learning_starts=300,
+                    batch_size=64, policy_kwargs=dict(net_arch=[32, 32]), seed=0)
+    cb = GoalGANCallback(n_goals=20, steps_per_iteration=200, label_source="both", n_rollouts=1, gan_iterations=5,
+                         init_gan_iterations=5, init_episodes=1, seed=0)
+    model.learn(800, callback=cb)
+    assert cb.iteration >= 2
+    pushed = env.get_attr("goals")[0]
+    assert pushed.shape == (20, 2)
+    if learner != "trpo":  # HER relabels through the wrapper's compute_reward
+        batch = model.replay_buffer.sample(32)
+        assert batch.rewards.shape == (32, 1)
