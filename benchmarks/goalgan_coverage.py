@@ -79,7 +79,9 @@ def job_name(suite: str, env_id: str, method: str, seed: int) -> str:
     return f"{suite}__{env_id.replace('/', '_')}__{method}__s{seed}"
 
 
-def run_job(suite: str, env_id: str, method: str, seed: int, steps: int | None, verbose: int) -> None:
+def run_job(
+    suite: str, env_id: str, method: str, seed: int, steps: int | None, eval_every: int | None, verbose: int
+) -> None:
     cfg = SUITES[suite]
     name = job_name(suite, env_id, method, seed)
     csv_path, json_path = os.path.join(RESULTS, name + ".csv"), os.path.join(RESULTS, name + ".json")
@@ -96,7 +98,7 @@ def run_job(suite: str, env_id: str, method: str, seed: int, steps: int | None, 
         learner=cfg["learner"],
         seed=seed,
         total_env_steps=steps or cfg["total_env_steps"],
-        eval_every=cfg["eval_every"],
+        eval_every=eval_every or cfg["eval_every"],
         callback_kwargs=cfg["callback_kwargs"],
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
@@ -140,6 +142,7 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=["goalgan", "uniform"], choices=METHODS)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--steps", type=int, default=None, help="override the suite's env-step budget")
+    parser.add_argument("--eval-every", type=int, default=None, help="override the suite's evaluation interval")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--plot", action="store_true", help="only draw the plots")
     parser.add_argument("--verbose", type=int, default=1)
@@ -154,7 +157,7 @@ def main() -> None:
         for env_id in envs:
             for method in args.methods:
                 for seed in args.seeds:
-                    run_job(args.suite, env_id, method, seed, args.steps, args.verbose)
+                    run_job(args.suite, env_id, method, seed, args.steps, args.eval_every, args.verbose)
     plot_all()
 
 
