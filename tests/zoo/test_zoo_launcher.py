@@ -132,7 +132,7 @@ def test_goal_method_override(tmp_path):
     assert key == "callback"
     (name, kwargs), = callbacks[0].items()
     assert name.endswith("GoalGANCallback") and kwargs["method"] == "oracle"
-    assert kwargs["adapter_kwargs"] == {"start_cell": "first_free"} and kwargs["n_goals"] == 200
+    assert kwargs["adapter_kwargs"] == {"start_cell": "first_free"} and kwargs["n_goals"] == 50
     args = ["--env", "X", "-params", "n_steps:10", "--seed", "0"]
     launcher._add_hyperparam(args, item)
     assert args[:5] == ["--env", "X", "-params", "n_steps:10", item]
