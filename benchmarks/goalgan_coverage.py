@@ -67,6 +67,10 @@ SUITES: dict[str, dict[str, Any]] = {
     ),
 }
 
+# The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
+# other methods label from training episodes alone.
+ORACLE_OVERRIDES = dict(n_rollouts=2, oracle_max_batches=2)
+
 # Paper reference points (Florensa et al. 2018): N-dim point mass coverage after 100 outer iterations.
 PAPER_POINTMASS = {
     "goalgan": {2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0, 6: 0.9},
@@ -99,7 +103,8 @@ def run_job(
         seed=seed,
         total_env_steps=steps or cfg["total_env_steps"],
         eval_every=eval_every or cfg["eval_every"],
-        callback_kwargs=cfg["callback_kwargs"],
+        callback_kwargs={**cfg["callback_kwargs"], **(ORACLE_OVERRIDES if method == "oracle"
+                                                       and not cfg["callback_kwargs"]["n_rollouts"] else {})},
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
         csv_path=csv_path,
