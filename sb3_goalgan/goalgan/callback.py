@@ -177,7 +177,10 @@ class GoalGANCallback(BaseCallback):
         self.training_env.env_method("set_reward_type", "l2" if self.method == "uniform_l2" else "env")
 
     def _on_training_start(self) -> None:
-        self._last_iteration_step = self.num_timesteps
+        # The outer-iteration clock runs on across learn() calls (chunked training, reset_num_timesteps=False);
+        # it restarts only with the first call or when SB3 restarts num_timesteps.
+        if self.goals is None or self.num_timesteps < self._last_iteration_step:
+            self._last_iteration_step = self.num_timesteps
         if self.goals is None:
             start = time.perf_counter()
             if self.method in _GAN_METHODS:
@@ -370,7 +373,7 @@ class GoalGANCallback(BaseCallback):
     def load(self, path: str) -> None:
         """Load a saved curriculum; applied now if the callback is set up, else when training starts."""
         state = th.load(path, weights_only=False)
-        if self.gan is None and self.method in _GAN_METHODS or self.buffer is None:
+        if (self.gan is None and self.method in _GAN_METHODS) or self.buffer is None:
             self._pending_state = state
         else:
             self._apply_state(state)

@@ -208,3 +208,12 @@ def test_curriculum_with_off_policy_her_and_trpo(learner):
     if learner != "trpo":  # HER relabels through the wrapper's compute_reward
         batch = model.replay_buffer.sample(32)
         assert batch.rewards.shape == (32, 1)
+
+
+def test_outer_iterations_keep_their_clock_across_learn_calls():
+    env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=100, batch_size=100, seed=0)
+    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=200, seed=0)
+    for _ in range(3):  # 3 x 300 steps: iterations at 200, 400, 600 and 800
+        model.learn(300, callback=cb, reset_num_timesteps=False)
+    assert cb.iteration == 4
