@@ -21,6 +21,7 @@ The baselines run through the same loop, chosen by ``method``:
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -69,6 +70,8 @@ class GoalGANCallback(BaseCallback):
         lr, batch_size)
     :param adapter_kwargs: passed to the label env's adapter (e.g. a fixed start)
     :param seed: seeds the GAN, the buffer and the goal sampling
+    :param plot_dir: if set, one goal-space picture per outer iteration is written there (walls / feasible region
+        and the labelled goals coloured too easy / GOID / too hard, the paper's Fig. 2 without the coverage map)
     :param verbose: 1 prints one line per outer iteration
     """
 
@@ -93,6 +96,7 @@ class GoalGANCallback(BaseCallback):
         gan_kwargs: dict[str, Any] | None = None,
         adapter_kwargs: dict[str, Any] | None = None,
         seed: int | None = None,
+        plot_dir: str | None = None,
         verbose: int = 0,
     ):
         super().__init__(verbose)
@@ -126,6 +130,7 @@ class GoalGANCallback(BaseCallback):
         self.gan_kwargs = gan_kwargs or {}
         self.adapter_kwargs = adapter_kwargs or {}
         self.seed = seed
+        self.plot_dir = plot_dir
         self._label_env_arg = label_env
 
         self.rng = np.random.default_rng(seed)
@@ -229,6 +234,8 @@ class GoalGANCallback(BaseCallback):
         self._push_goals()
         self.iteration += 1
         self.curriculum_seconds += time.perf_counter() - start
+        if self.plot_dir is not None:
+            self._plot_iteration(goid_fraction)
 
         self.logger.record("curriculum/iteration", self.iteration)
         self.logger.record("curriculum/goid_fraction", goid_fraction)
@@ -245,6 +252,20 @@ class GoalGANCallback(BaseCallback):
                 f"[GoalGAN] it {self.iteration} steps {self.total_env_steps} goid {goid_fraction:.2f} "
                 f"buffer {len(self.buffer)} d_loss {losses['d_loss']:.3f}"
             )
+
+    def _plot_iteration(self, goid_fraction: float) -> None:
+        from sb3_goalgan.plotting import plot_goal_space
+
+        assert self.plot_dir is not None
+        os.makedirs(self.plot_dir, exist_ok=True)
+        plot_goal_space(
+            self.adapter,
+            goals=self.last_labelled_goals,
+            labels=self.last_labels,
+            title=f"{self.method}: iteration {self.iteration}, {self.total_env_steps} env steps, "
+            f"GOID {goid_fraction:.2f}",
+            out=os.path.join(self.plot_dir, f"goals_{self.iteration:04d}.png"),
+        )
 
     @property
     def total_env_steps(self) -> int:

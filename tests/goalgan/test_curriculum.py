@@ -168,7 +168,9 @@ def test_curriculum_logs_its_keys_with_progress_bar(tmp_path):
     model.set_logger(configure(str(tmp_path), ["csv"]))
     cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
                          init_episodes=1, seed=0)
+    cb.plot_dir = str(tmp_path / "goals")
     model.learn(512, callback=cb, progress_bar=True)
+    assert len(list((tmp_path / "goals").glob("goals_*.png"))) == cb.iteration >= 2
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
     for key in ("goid_fraction", "buffer_size", "gan_d_loss", "gan_g_loss", "n_goals", "total_env_steps"):
         assert f"curriculum/{key}" in header
