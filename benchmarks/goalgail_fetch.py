@@ -21,8 +21,10 @@ settings are its defaults (reward ``add``, delta_0 = 1 decayed by 0.9 every 1000
 one discriminator update every 2 gradient steps); each JSON lists them.
 
 One job = (demos, method, seed). Rows ``method,env,seed,env_steps,success_rate`` go to the job's own CSV in
-``benchmarks/results/goalgail/``, then a JSON summary with the exact command; a job whose JSON exists is skipped
-(an interrupted job restarts from scratch), so a suite resumes where it stopped.
+``benchmarks/results/goalgail/``, then a JSON summary with the exact command; a job whose JSON exists is skipped.
+After every evaluation the job saves a checkpoint (model, replay buffer, VecNormalize, RNG states; about 0.3 GB,
+under ``RESULTS/checkpoints/``, git-ignored); rerunning the same command resumes an interrupted job from its last
+evaluation, so 200k-step jobs can span sessions.
 
 Examples::
 
@@ -41,7 +43,9 @@ import glob
 import json
 import os
 import platform
+import random
 import shlex
+import shutil
 import sys
 import time
 from typing import Any
@@ -233,46 +237,135 @@ def make_eval_env(env_id: str, seed: int, normalize: bool, n_envs: int = 10) -> 
     return venv
 
 
+def write_curve(csv_path: str, method: str, seed: int, history: list[tuple[int, float]], env_id: str = ENV_ID) -> None:
+    """The job's CSV, rewritten whole from its history (so a resumed job never repeats or loses a row)."""
+    with open(csv_path, "w") as f:
+        f.write("method,env,seed,env_steps,success_rate\n")
+        for steps, rate in history:
+            f.write(f"{method},{env_id},{seed},{steps},{rate:.4f}\n")
+
+
+class JobCheckpoint:
+    """Model, replay buffer, VecNormalize statistics, RNG states and progress of one job, saved after each
+    evaluation so that a job stopped (e.g. at a session's end) resumes there instead of from scratch.
+
+    Saved only at a chunk boundary: ``learn`` has returned, so the last 100-step block is trained and the last
+    50-step Fetch episode is complete in the buffer. A resumed job starts a fresh episode on a freshly created
+    (and seeded) env, so it is not bit-identical to an uninterrupted run; the RNG states are restored because
+    SB3's ``load`` reseeds torch / numpy with the job's seed, which would replay the first chunk's noise.
+    """
+
+    def __init__(self, folder: str, name: str) -> None:
+        self.folder = os.path.join(folder, name)
+        self.meta_path = os.path.join(self.folder, "meta.json")
+
+    def exists(self) -> bool:
+        return os.path.exists(self.meta_path)
+
+    def save(self, model: DDPG, venv: VecEnv, meta: dict[str, Any]) -> None:
+        os.makedirs(self.folder, exist_ok=True)
+        model.save(os.path.join(self.folder, "model.zip"))
+        model.save_replay_buffer(os.path.join(self.folder, "replay_buffer.pkl"))
+        if isinstance(venv, VecNormalize):
+            venv.save(os.path.join(self.folder, "vecnormalize.pkl"))
+        th.save(dict(torch=th.get_rng_state(), numpy=np.random.get_state(), python=random.getstate()),
+                os.path.join(self.folder, "rng.pt"))
+        tmp = self.meta_path + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(meta, f)
+        os.replace(tmp, self.meta_path)  # meta last: a checkpoint without meta.json is ignored
+
+    def load(self, venv: VecEnv) -> tuple[GoalGAIL, VecEnv, dict[str, Any]]:
+        vecnorm_path = os.path.join(self.folder, "vecnormalize.pkl")
+        if isinstance(venv, VecNormalize):
+            venv = VecNormalize.load(vecnorm_path, venv.venv)
+        model = GoalGAIL.load(os.path.join(self.folder, "model.zip"), env=venv, device="cpu")
+        model.load_replay_buffer(os.path.join(self.folder, "replay_buffer.pkl"))
+        rng = th.load(os.path.join(self.folder, "rng.pt"), weights_only=False)
+        th.set_rng_state(rng["torch"])
+        np.random.set_state(rng["numpy"])
+        random.setstate(rng["python"])
+        with open(self.meta_path) as f:
+            meta = json.load(f)
+        return model, venv, meta
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
 def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -> dict[str, Any] | None:
+    """Train one job in chunks of ``eval_every`` env steps, evaluating (and checkpointing) after each chunk."""
     name = job_name(demos_kind, method, seed)
     csv_path, json_path = os.path.join(args.results, name + ".csv"), os.path.join(args.results, name + ".json")
     if os.path.exists(json_path):
         print(f"skip {name} (done)")
         return None
-    if os.path.exists(csv_path):
-        os.remove(csv_path)  # an interrupted job restarts from scratch
-    print(f"run {name}", flush=True)
-    start = time.time()
     demos, demo_info = make_demos(demos_kind, args.n_demos, seed)
-    print(f"  demos: {json.dumps(demo_info)}", flush=True)
     venv = make_env(ENV_ID, args.n_envs, seed, args.normalize)
     eval_env = make_eval_env(ENV_ID, 1_000_000 + seed, args.normalize)
-    model = make_model(method, venv, demos, seed, n_envs=args.n_envs)
-    callback = SuccessEvalCallback(eval_env, csv_path, method, seed, args.eval_every, args.n_eval)
-    callback.verbose = args.verbose
-    learn_start = time.time()
-    model.learn(args.steps, callback=callback)
-    learn_seconds = time.time() - learn_start
-    if not callback.history or callback.history[-1][0] < model.num_timesteps:
-        callback.evaluate()
-    final = callback.history[-1][1]
+    checkpoint = JobCheckpoint(args.checkpoints, name) if args.checkpoints else None
+    if checkpoint is not None and checkpoint.exists():
+        model, venv, meta = checkpoint.load(venv)
+        meta["resumed"] += 1
+        print(f"resume {name} at {model.num_timesteps} env steps", flush=True)
+    else:
+        model = make_model(method, venv, demos, seed, n_envs=args.n_envs)
+        meta = dict(history=[], learn_seconds=0.0, eval_seconds=0.0, elapsed_seconds=0.0, resumed=0)
+        print(f"run {name}", flush=True)
+    print(f"  demos: {json.dumps(demo_info)}", flush=True)
+    history: list[tuple[int, float]] = [tuple(row) for row in meta["history"]]  # type: ignore[misc]
+
+    def evaluate() -> None:
+        eval_start = time.time()
+        train_env = model.get_vec_normalize_env()
+        if train_env is not None:
+            assert isinstance(eval_env, VecNormalize)
+            eval_env.obs_rms = train_env.obs_rms.copy()
+        rate = evaluate_success(model, eval_env, args.n_eval)
+        history.append((int(model.num_timesteps), rate))
+        write_curve(csv_path, method, seed, history)
+        meta["eval_seconds"] += time.time() - eval_start
+        if args.verbose:
+            print(f"  {method} s{seed} {model.num_timesteps:>7d} steps: success {rate:.3f}", flush=True)
+
+    if not history:
+        evaluate()
+    session_start = time.time()
+    while model.num_timesteps < args.steps:
+        chunk = min(args.eval_every - model.num_timesteps % args.eval_every, args.steps - model.num_timesteps)
+        learn_start = time.time()
+        model.learn(chunk, reset_num_timesteps=False)
+        meta["learn_seconds"] += time.time() - learn_start
+        evaluate()
+        if checkpoint is not None and model.num_timesteps < args.steps:
+            meta["history"] = history
+            meta["elapsed_seconds"] += time.time() - session_start
+            session_start = time.time()
+            checkpoint.save(model, venv, meta)
+    meta["elapsed_seconds"] += time.time() - session_start
+    final = history[-1][1]
     summary = dict(
         experiment=demos_kind, env=ENV_ID, method=method, seed=seed, **METHODS[method],
         env_steps=int(model.num_timesteps), final_success_rate=final,
-        best_success_rate=max(r for _, r in callback.history),
-        curve=callback.history, demos=demo_info,
+        best_success_rate=max(r for _, r in history),
+        curve=history, demos=demo_info,
         beats_demonstrator=(final > demo_info["expert_success_check"]) if demos_kind == "noisy" else None,
         n_envs=args.n_envs, normalize_obs=args.normalize, n_eval_episodes=args.n_eval, eval_every=args.eval_every,
         learner=dict({k: v for k, v in learner_kwargs(args.n_envs, seed).items() if k != "action_noise"},
                      action_noise_std=ACTION_NOISE_STD, her=HER_KWARGS),
         goalgail=None if method == "her" else {key: getattr(model, key) for key in GOALGAIL_LOGGED},
-        elapsed_seconds=time.time() - start, learn_seconds=learn_seconds, eval_seconds=callback.eval_seconds,
-        train_env_steps_per_second=model.num_timesteps / max(learn_seconds - callback.eval_seconds, 1e-9),
+        # Training + evaluation time summed over every session of the job (demo recording excluded).
+        elapsed_seconds=meta["elapsed_seconds"],
+        learn_seconds=meta["learn_seconds"], eval_seconds=meta["eval_seconds"],
+        train_env_steps_per_second=model.num_timesteps / max(meta["learn_seconds"], 1e-9),
+        resumed_from_checkpoint=meta["resumed"],
         threads=th.get_num_threads(), host=platform.node(), python=platform.python_version(),
         command="python " + " ".join(shlex.quote(a) for a in sys.argv),
     )
     with open(json_path, "w") as f:
         json.dump(summary, f, indent=2)
+    if checkpoint is not None:
+        checkpoint.remove()
     print(json.dumps({k: v for k, v in summary.items() if k not in ("curve", "learner")}), flush=True)
     venv.close()
     eval_env.close()
@@ -314,8 +407,13 @@ def main() -> None:
     parser.add_argument("--plot", action="store_true", help="only draw the plots")
     parser.add_argument("--verbose", type=int, default=1)
     parser.add_argument("--results", default=RESULTS, help="folder for the CSV / JSON / PNG files")
+    parser.add_argument("--checkpoints", default=None,
+                        help="folder for resumable job checkpoints (default: RESULTS/checkpoints, git-ignored); "
+                             "'' disables them")
     args = parser.parse_args()
     os.makedirs(args.results, exist_ok=True)
+    if args.checkpoints is None:
+        args.checkpoints = os.path.join(args.results, "checkpoints")
     if not args.plot:
         th.set_num_threads(args.threads)
         for seed in args.seeds:
