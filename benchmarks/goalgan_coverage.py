@@ -84,16 +84,27 @@ def job_name(suite: str, env_id: str, method: str, seed: int) -> str:
 
 
 def run_job(
-    suite: str, env_id: str, method: str, seed: int, steps: int | None, eval_every: int | None, verbose: int
+    suite: str,
+    env_id: str,
+    method: str,
+    seed: int,
+    steps: int | None,
+    eval_every: int | None,
+    verbose: int,
+    callback_overrides: dict[str, Any] | None = None,
+    tag: str = "",
 ) -> None:
     cfg = SUITES[suite]
-    name = job_name(suite, env_id, method, seed)
+    name = job_name(suite + (f"-{tag}" if tag else ""), env_id, method, seed)
     csv_path, json_path = os.path.join(RESULTS, name + ".csv"), os.path.join(RESULTS, name + ".json")
     if os.path.exists(json_path):
         print(f"skip {name} (done)")
         return
     if os.path.exists(csv_path):
         os.remove(csv_path)  # an interrupted job restarts from scratch
+    callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
+    if method == "oracle" and not callback_kwargs["n_rollouts"]:
+        callback_kwargs.update(ORACLE_OVERRIDES)
     print(f"run {name}", flush=True)
     start = time.time()
     run = run_curriculum(
@@ -103,14 +114,14 @@ def run_job(
         seed=seed,
         total_env_steps=steps or cfg["total_env_steps"],
         eval_every=eval_every or cfg["eval_every"],
-        callback_kwargs={**cfg["callback_kwargs"], **(ORACLE_OVERRIDES if method == "oracle"
-                                                       and not cfg["callback_kwargs"]["n_rollouts"] else {})},
+        callback_kwargs=callback_kwargs,
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
         csv_path=csv_path,
         verbose=verbose,
     )
-    summary = {"suite": suite, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
+    summary = {"suite": suite, "tag": tag, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
+               "callback_kwargs": callback_kwargs,
                **run.summary(), "elapsed_seconds": time.time() - start,
                "command": "python " + " ".join(shlex.quote(a) for a in sys.argv)}
     with open(json_path, "w") as f:
@@ -128,12 +139,14 @@ def plot_all() -> None:
         groups.setdefault((suite, env_id), []).append(path)
     for (suite, env_id), paths in groups.items():
         reference = None
-        if suite == "pointmass":
+        base = suite.split("-")[0]  # "pointmass-<tag>": a variant of the pointmass suite
+        if base == "pointmass":
             n = int(env_id.split("PointMass")[1][0])
             reference = {f"paper {m}": v[n] for m, v in PAPER_POINTMASS.items()}
         out = os.path.join(RESULTS, f"{suite}__{env_id}.png")
+        variant = f", {suite}" if base != suite else ""
         fig = plot_curves(paths, metric="coverage", out=out, reference=reference,
-                          title=f"{env_id} ({SUITES[suite]['learner']}): coverage vs env steps")
+                          title=f"{env_id} ({SUITES[base]['learner']}{variant}): coverage vs env steps")
         import matplotlib.pyplot as plt
 
         plt.close(fig)
@@ -149,6 +162,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="override the suite's env-step budget")
     parser.add_argument("--eval-every", type=int, default=None, help="override the suite's evaluation interval")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--callback-kwargs", type=json.loads, default=None,
+                        help='JSON overriding the suite\'s GoalGANCallback kwargs, e.g. \'{"n_rollouts": 2}\'')
+    parser.add_argument("--tag", default="", help="suffix of the suite in the job names (for variants)")
     parser.add_argument("--plot", action="store_true", help="only draw the plots")
     parser.add_argument("--verbose", type=int, default=1)
     parser.add_argument("--results", default=RESULTS, help="folder for the CSV / JSON / PNG files")
@@ -162,7 +178,8 @@ def main() -> None:
         for env_id in envs:
             for method in args.methods:
                 for seed in args.seeds:
-                    run_job(args.suite, env_id, method, seed, args.steps, args.eval_every, args.verbose)
+                    run_job(args.suite, env_id, method, seed, args.steps, args.eval_every, args.verbose,
+                            args.callback_kwargs, args.tag)
     plot_all()
 
 
