@@ -50,6 +50,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "zoo_configs")
 DEFAULT_RESULTS = os.path.join(ROOT, "benchmarks", "results")
@@ -96,7 +98,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "coverage",
             "coverage",
-            {m: _goalgan(m) for m in ("goalgan", "uniform", "uniform_feasible", "uniform_l2", "fit_all", "oracle")},
+            {m: _goalgan(m) for m in CURRICULUM_METHODS},
             POINT_MASS + MAZES,
             (0, 1, 2, 3, 4),
             args=("--eval-freq", "100000", "--eval-episodes", "10"),
