@@ -32,7 +32,14 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
-from sb3_goalgan.goalgan.labels import check_success_bounds, difficulty_labels, goid_labels, success_per_goal
+from sb3_goalgan.goalgan.labels import (
+    TOO_EASY,
+    TOO_HARD,
+    check_success_bounds,
+    difficulty_labels,
+    goid_labels,
+    success_per_goal,
+)
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.base import make_registered_env
 from sb3_goalgan.goals.coverage import evaluate_coverage
@@ -239,6 +246,12 @@ class GoalGANCallback(BaseCallback):
 
         self.logger.record("curriculum/iteration", self.iteration)
         self.logger.record("curriculum/goid_fraction", goid_fraction)
+        # The other two classes of the paper's goal-label plots: which way a collapsing GOID share went.
+        too_easy = float(np.mean(self.last_labels == TOO_EASY)) if len(goals) else 0.0
+        too_hard = float(np.mean(self.last_labels == TOO_HARD)) if len(goals) else 0.0
+        self.logger.record("curriculum/too_easy_fraction", too_easy)
+        self.logger.record("curriculum/too_hard_fraction", too_hard)
+        self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
         self.logger.record("curriculum/n_goals", len(self.goals))
         self.logger.record("curriculum/n_labelled", len(labels))
         self.logger.record("curriculum/buffer_size", len(self.buffer))
@@ -250,7 +263,7 @@ class GoalGANCallback(BaseCallback):
         if self.verbose:
             print(
                 f"[GoalGAN] it {self.iteration} steps {self.total_env_steps} goid {goid_fraction:.2f} "
-                f"buffer {len(self.buffer)} d_loss {losses['d_loss']:.3f}"
+                f"easy {too_easy:.2f} hard {too_hard:.2f} buffer {len(self.buffer)} d_loss {losses['d_loss']:.3f}"
             )
 
     def _plot_iteration(self, goid_fraction: float) -> None:

@@ -172,8 +172,13 @@ def test_curriculum_logs_its_keys_with_progress_bar(tmp_path):
     model.learn(512, callback=cb, progress_bar=True)
     assert len(list((tmp_path / "goals").glob("goals_*.png"))) == cb.iteration >= 2
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
-    for key in ("goid_fraction", "buffer_size", "gan_d_loss", "gan_g_loss", "n_goals", "total_env_steps"):
+    for key in ("goid_fraction", "buffer_size", "gan_d_loss", "gan_g_loss", "n_goals", "total_env_steps",
+                "too_easy_fraction", "too_hard_fraction"):
         assert f"curriculum/{key}" in header
+    rows = [dict(zip(header, line.split(","))) for line in (tmp_path / "progress.csv").read_text().splitlines()[1:]]
+    shares = [sum(float(r[f"curriculum/{k}_fraction"]) for k in ("goid", "too_easy", "too_hard"))
+              for r in rows if r.get("curriculum/goid_fraction")]
+    assert shares and np.allclose(shares, 1.0)  # the three difficulty classes partition the labelled goals
 
 
 def test_seeded_curricula_are_identical():
