@@ -7,6 +7,8 @@ VecNormalize), one torch thread. Each run is its own subprocess, so its peak RSS
 the parent and loaded from their ``.npz`` by the GoalGAIL runs (140 KiB of arrays). Runs:
 
 * ``sb3``: ``stable_baselines3.DDPG`` + ``HerReplayBuffer``
+* ``sb3_352``: the same with batch 352: as many rows per gradient step as ``goalgail`` (the identical-batch
+  reference for it; the table's "vs sb3, same rows" column divides by the ``sb3*`` run with equal rows)
 * ``her``: ``GoalGAIL(mode="her")`` (same algorithm as ``sb3``: measures the subclass and buffer overhead)
 * ``goalgail``: ``GoalGAIL(mode="goalgail")``, 20 expert demos, 256 agent + 96 demo rows per gradient step, one
   discriminator update every 2 gradient steps (the benchmark's configuration)
@@ -41,7 +43,7 @@ import tempfile
 import time
 
 DEMO_ARRAYS = ("observation", "achieved_goal", "desired_goal", "actions")
-RUNS = ("sb3", "her", "goalgail", "goalgail_256", "goalgail_256_dtf4")
+RUNS = ("sb3", "sb3_352", "her", "goalgail", "goalgail_256", "goalgail_256_dtf4")
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "goalgail")
 
@@ -67,12 +69,14 @@ def child(name: str, steps: int, warmup: int, buffer_size: int, demos_path: str,
     demos = None if name in ("sb3", "her") else Demonstrations.load(demos_path)
     venv = make_env(ENV_ID, 1, 0, normalize=False)
     algo_kwargs: dict = dict(buffer_size=buffer_size)
+    if name == "sb3_352":
+        algo_kwargs.update(batch_size=352)
     if name.startswith("goalgail_256"):
         algo_kwargs.update(batch_size=256 - 96, demo_batch_size=96)
     if name.endswith("_dtf4"):
         algo_kwargs.update(disc_train_freq=4)
     method = "goalgail" if name.startswith("goalgail") else "her"
-    model = make_model(method, venv, demos, 0, algo_kwargs=algo_kwargs, sb3=name == "sb3")
+    model = make_model(method, venv, demos, 0, algo_kwargs=algo_kwargs, sb3=name.startswith("sb3"))
     rss_model = _vm_kib("VmRSS")
     model.learn(warmup)
     updates_before = model._n_updates
@@ -213,9 +217,16 @@ def main() -> None:
         f"steps, median of {args.repeats} interleaved runs, 1 torch thread, buffer {args.buffer_size:g} "
         f"(`{summary['command']}`).",
         "",
-        "| run | rows / gradient step | env steps/s | speed vs sb3 | peak RSS (MiB) | memory vs sb3 |",
-        "|---|---|---|---|---|---|",
+        "| run | rows / gradient step | env steps/s | speed vs sb3 | speed vs sb3, same rows | peak RSS (MiB) "
+        "| memory vs sb3 |",
+        "|---|---|---|---|---|---|---|",
     ]
+    # SB3 speed per batch composition: the identical-network, identical-batch reference of each run.
+    sb3_by_rows = {
+        results[0]["rows_per_gradient_step"]: median([r["env_steps_per_second"] for r in results])
+        for name, results in runs.items()
+        if name.startswith("sb3")
+    }
     for name, results in runs.items():
         sps = median([r["env_steps_per_second"] for r in results])
         rss = median([r["peak_rss_mib"] for r in results])
@@ -224,9 +235,12 @@ def main() -> None:
         if base:
             row["speed_ratio"] = sps / median([r["env_steps_per_second"] for r in base])
             row["memory_ratio"] = rss / median([r["peak_rss_mib"] for r in base])
+        if rows in sb3_by_rows:
+            row["same_rows_speed_ratio"] = sps / sb3_by_rows[rows]
         summary["table"][name] = row
         ratios = (f"{row['speed_ratio']:.2f}x", f"{row['memory_ratio']:.2f}x") if base else ("-", "-")
-        lines.append(f"| {name} | {rows} | {sps:.1f} | {ratios[0]} | {rss:.0f} | {ratios[1]} |")
+        same = f"{row['same_rows_speed_ratio']:.2f}x" if "same_rows_speed_ratio" in row else "-"
+        lines.append(f"| {name} | {rows} | {sps:.1f} | {ratios[0]} | {same} | {rss:.0f} | {ratios[1]} |")
     with open(os.path.join(args.results, "throughput.json"), "w") as f:
         json.dump(summary, f, indent=2)
     with open(os.path.join(args.results, "throughput.md"), "w") as f:
