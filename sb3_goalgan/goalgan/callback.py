@@ -148,6 +148,8 @@ class GoalGANCallback(BaseCallback):
         self.iteration = 0
         self.curriculum_env_steps = 0  # labelling, initialisation and oracle rollouts
         self.curriculum_seconds = 0.0  # wall time spent in labelling and GAN training
+        #: One entry per outer iteration: total env steps and the shares of GOID / too easy / too hard goals.
+        self.label_history: list[dict[str, float]] = []
         self._last_iteration_step = 0
         self._pending_state: dict[str, Any] | None = None
         self.last_labels: np.ndarray | None = None  # difficulty labels of the last labelled set (for plots)
@@ -252,6 +254,8 @@ class GoalGANCallback(BaseCallback):
         self.logger.record("curriculum/too_easy_fraction", too_easy)
         self.logger.record("curriculum/too_hard_fraction", too_hard)
         self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
+        self.label_history.append(dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy,
+                                       too_hard=too_hard, n_labelled=len(labels)))
         self.logger.record("curriculum/n_goals", len(self.goals))
         self.logger.record("curriculum/n_labelled", len(labels))
         self.logger.record("curriculum/buffer_size", len(self.buffer))
@@ -384,6 +388,7 @@ class GoalGANCallback(BaseCallback):
             "iteration": self.iteration,
             "curriculum_env_steps": self.curriculum_env_steps,
             "curriculum_seconds": self.curriculum_seconds,
+            "label_history": list(self.label_history),
         }
 
     def _apply_state(self, state: dict[str, Any]) -> None:
@@ -400,6 +405,7 @@ class GoalGANCallback(BaseCallback):
         self.iteration = state["iteration"]
         self.curriculum_env_steps = state["curriculum_env_steps"]
         self.curriculum_seconds = state["curriculum_seconds"]
+        self.label_history = list(state.get("label_history", []))
 
     def save(self, path: str) -> None:
         th.save(self.state_dict(), path)

@@ -124,6 +124,12 @@ class CurriculumRun:
             # Share of the *training* wall time (coverage evaluation excluded) spent labelling and training the GAN.
             "curriculum_share_of_train_time": self.curriculum_seconds / train if (train := self.wall_seconds
                                                                                    - self.eval_seconds) else 0.0,
+            "label_history": self.callback.label_history if self.callback is not None else [],
+            # Which goals the final policy misses: the per-goal map of the last coverage evaluation.
+            "final_coverage_map": None if self.last_coverage is None else {
+                "goals": np.round(self.last_coverage.goals, 3).tolist(),
+                "success": np.round(self.last_coverage.per_goal, 3).tolist(),
+            },
         }
 
 

@@ -130,6 +130,12 @@ def test_tiny_curriculum_raises_coverage():
     assert before < 0.2
     assert after > before + 0.3
     assert run.curriculum_env_steps > 0 and run.rows[-1]["env_steps"] >= 40_000
+    summary = run.summary()
+    history = summary["label_history"]
+    assert len(history) == run.callback.iteration > 0
+    assert all(abs(h["goid"] + h["too_easy"] + h["too_hard"] - 1.0) < 1e-6 for h in history)
+    cmap = summary["final_coverage_map"]
+    assert len(cmap["goals"]) == len(cmap["success"]) and np.isclose(np.mean(cmap["success"]), after)
 
 
 ROBOTICS_ENVS = [
