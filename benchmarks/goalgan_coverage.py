@@ -41,8 +41,12 @@ SUITES: dict[str, dict[str, Any]] = {
         total_env_steps=500_000,
         eval_every=50_000,
         learner_kwargs=dict(n_steps=10_000, batch_size=1000),
+        # goal_noise_std 0.1 of the half-width = 0.5 absolute, the original point_nd setting (goal_noise_level
+        # 0.5, goal range 5). With the callback's default 0.05 the 4-D run reached 0.85 / 0.82 at 500k env steps
+        # and 0.69-0.92 to 800k, generating few goals past the policy's frontier; with 0.1 it reached 1.0 at 458k.
         callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="both", n_rollouts=1,
-                             gan_iterations=200, init_gan_iterations=500, init_episodes=20, gan_kwargs=GAN),
+                             gan_iterations=200, init_gan_iterations=500, init_episodes=20, gan_kwargs=GAN,
+                             goal_noise_std=0.1),
     ),
     "umaze_trpo": dict(
         env="PointMaze_UMaze-v3",
