@@ -57,8 +57,11 @@ SUITES: dict[str, dict[str, Any]] = {
         adapter_kwargs=dict(start_cell="first_free"),
         # Labels from the training episodes alone (free): 40k steps of <= 300-step episodes give each of the 50
         # goals >= 2.7 attempts, enough for a success estimate strictly between 0 and 1.
+        # Goal noise 0.15 of the half-width (1.5) = 0.225, a quarter of a maze cell as in the original maze runs
+        # (goal_noise_level 0.5 with 2-unit cells); see the point-mass note on why the noise matters.
         callback_kwargs=dict(n_goals=50, steps_per_iteration=40_000, label_source="episodes", n_rollouts=0,
-                             gan_iterations=200, init_gan_iterations=500, init_episodes=10, gan_kwargs=GAN),
+                             gan_iterations=200, init_gan_iterations=500, init_episodes=10, gan_kwargs=GAN,
+                             goal_noise_std=0.15),
     ),
     "umaze_sac": dict(
         env="PointMaze_UMaze-v3",
@@ -67,7 +70,8 @@ SUITES: dict[str, dict[str, Any]] = {
         eval_every=10_000,
         adapter_kwargs=dict(start_cell="first_free"),
         callback_kwargs=dict(n_goals=20, steps_per_iteration=10_000, label_source="episodes", n_rollouts=0,
-                             gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN),
+                             gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN,
+                             goal_noise_std=0.15),
     ),
 }
 

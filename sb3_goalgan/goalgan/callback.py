@@ -66,7 +66,9 @@ class GoalGANCallback(BaseCallback):
     :param buffer_fraction: share of each goal set replayed from the goal buffer (paper: 1/3)
     :param coll_eps: a goal joins the buffer only if farther than this from every stored goal
     :param goal_noise_std: std of Gaussian noise added to generated goals, in units of the goal-space
-        half-width per dimension (the GAN's normalised space)
+        half-width per dimension (the GAN's normalised space). 0.1 = the original point_nd code's 0.5 on its
+        [-5, 5] goal box: the noise is what puts goals past the policy's frontier, where the GOID goals are
+        (0.05 left the 4-D point mass at 0.85 coverage after 500k env steps, 0.1 reached 1.0)
     :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
         ``n_goals`` candidates per outer iteration
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
@@ -96,7 +98,7 @@ class GoalGANCallback(BaseCallback):
         init_episodes: int = 10,
         buffer_fraction: float = 1.0 / 3.0,
         coll_eps: float = 0.3,
-        goal_noise_std: float = 0.05,
+        goal_noise_std: float = 0.1,
         oracle_max_batches: int = 5,
         label_env: gym.Env | str | None = None,
         label_deterministic: bool = False,
