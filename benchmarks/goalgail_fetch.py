@@ -376,7 +376,9 @@ def plot_all(results: str) -> None:
     from sb3_goalgan.plotting import plot_curves
 
     for kind in DEMO_KINDS:
-        paths = sorted(glob.glob(os.path.join(results, f"{kind}__*.csv")))
+        # Finished jobs only: a resumable job's CSV stops at its last checkpoint and would skew the seed mean.
+        csvs = glob.glob(os.path.join(results, f"{kind}__*.csv"))
+        paths = sorted(p for p in csvs if os.path.exists(p[: -len(".csv")] + ".json"))
         if not paths:
             continue
         reference: dict[str, float] = {"SB3 DDPG+HER (measured)": HER_REFERENCE, "goalGAIL target": GOALGAIL_TARGET}
