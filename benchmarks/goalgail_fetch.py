@@ -187,6 +187,23 @@ def evaluate_success(model: DDPG, eval_env: VecEnv, n_episodes: int) -> float:
     return float(np.mean(successes[:n_episodes]))
 
 
+def evaluate_with_train_stats(model: DDPG, eval_env: VecEnv, n_episodes: int) -> float:
+    """:func:`evaluate_success` after copying the training env's observation statistics to the eval env."""
+    train_env = model.get_vec_normalize_env()
+    if train_env is not None:
+        assert isinstance(eval_env, VecNormalize)
+        eval_env.obs_rms = train_env.obs_rms.copy()
+    return evaluate_success(model, eval_env, n_episodes)
+
+
+def write_curve(csv_path: str, method: str, seed: int, history: list[tuple[int, float]], env_id: str = ENV_ID) -> None:
+    """The job's CSV, rewritten whole from its history (so a resumed job never repeats or loses a row)."""
+    with open(csv_path, "w") as f:
+        f.write("method,env,seed,env_steps,success_rate\n")
+        for steps, rate in history:
+            f.write(f"{method},{env_id},{seed},{steps},{rate:.4f}\n")
+
+
 class SuccessEvalCallback(BaseCallback):
     """Every ``eval_every`` env steps (and at 0): deterministic success on ``n_eval`` episodes, one CSV row."""
 
@@ -201,17 +218,9 @@ class SuccessEvalCallback(BaseCallback):
 
     def evaluate(self) -> None:
         start = time.time()
-        train_env = self.model.get_vec_normalize_env()
-        if train_env is not None:
-            assert isinstance(self.eval_env, VecNormalize)
-            self.eval_env.obs_rms = train_env.obs_rms.copy()
-        rate = evaluate_success(self.model, self.eval_env, self.n_eval)
+        rate = evaluate_with_train_stats(self.model, self.eval_env, self.n_eval)
         self.history.append((self.num_timesteps, rate))
-        new = not os.path.exists(self.csv_path)
-        with open(self.csv_path, "a") as f:
-            if new:
-                f.write("method,env,seed,env_steps,success_rate\n")
-            f.write(f"{self.method},{self.env_id},{self.seed},{self.num_timesteps},{rate:.4f}\n")
+        write_curve(self.csv_path, self.method, self.seed, self.history, self.env_id)
         self.eval_seconds += time.time() - start
         if self.verbose:
             print(f"  {self.method} s{self.seed} {self.num_timesteps:>7d} steps: success {rate:.3f}", flush=True)
@@ -235,14 +244,6 @@ def make_eval_env(env_id: str, seed: int, normalize: bool, n_envs: int = 10) -> 
     if normalize:
         venv = VecNormalize(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=5.0)
     return venv
-
-
-def write_curve(csv_path: str, method: str, seed: int, history: list[tuple[int, float]], env_id: str = ENV_ID) -> None:
-    """The job's CSV, rewritten whole from its history (so a resumed job never repeats or loses a row)."""
-    with open(csv_path, "w") as f:
-        f.write("method,env,seed,env_steps,success_rate\n")
-        for steps, rate in history:
-            f.write(f"{method},{env_id},{seed},{steps},{rate:.4f}\n")
 
 
 class JobCheckpoint:
@@ -317,11 +318,7 @@ def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -
 
     def evaluate() -> None:
         eval_start = time.time()
-        train_env = model.get_vec_normalize_env()
-        if train_env is not None:
-            assert isinstance(eval_env, VecNormalize)
-            eval_env.obs_rms = train_env.obs_rms.copy()
-        rate = evaluate_success(model, eval_env, args.n_eval)
+        rate = evaluate_with_train_stats(model, eval_env, args.n_eval)
         history.append((int(model.num_timesteps), rate))
         write_curve(csv_path, method, seed, history)
         meta["eval_seconds"] += time.time() - eval_start

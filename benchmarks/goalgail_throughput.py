@@ -66,7 +66,8 @@ def child(name: str, steps: int, warmup: int, buffer_size: int, demos_path: str,
 
     rss_imports = _vm_kib("VmRSS")
     # Loaded from the .npz the parent recorded, so that the recording's own memory is not counted.
-    demos = None if name in ("sb3", "her") else Demonstrations.load(demos_path)
+    method = "goalgail" if name.startswith("goalgail") else "her"
+    demos = Demonstrations.load(demos_path) if method == "goalgail" else None
     venv = make_env(ENV_ID, 1, 0, normalize=False)
     algo_kwargs: dict = dict(buffer_size=buffer_size)
     if name == "sb3_352":
@@ -75,7 +76,6 @@ def child(name: str, steps: int, warmup: int, buffer_size: int, demos_path: str,
         algo_kwargs.update(batch_size=256 - 96, demo_batch_size=96)
     if name.endswith("_dtf4"):
         algo_kwargs.update(disc_train_freq=4)
-    method = "goalgail" if name.startswith("goalgail") else "her"
     model = make_model(method, venv, demos, 0, algo_kwargs=algo_kwargs, sb3=name.startswith("sb3"))
     rss_model = _vm_kib("VmRSS")
     model.learn(warmup)

@@ -142,7 +142,7 @@ def run_job(
 def summarize(threshold: float = 0.95) -> str:
     """Markdown table of every job in RESULTS (one row per suite / env / method / seed), written to summary.md.
 
-    Coverage oscillates from one evaluation to the next (the policy forgets goals it stops training on), so
+    Coverage oscillates from one evaluation to the next (most likely the policy forgetting goals), so
     besides the final value the table gives the best, the mean of the last three evaluations and the first
     env-step count at which coverage reached ``threshold``.
     """

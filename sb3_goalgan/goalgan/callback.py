@@ -33,11 +33,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
 from sb3_goalgan.goalgan.labels import (
+    GOID,
     TOO_EASY,
     TOO_HARD,
     check_success_bounds,
     difficulty_labels,
-    goid_labels,
     success_per_goal,
 )
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
@@ -227,7 +227,7 @@ class GoalGANCallback(BaseCallback):
         goals, success = self.goals[attempted], success[attempted]
         self.last_labelled_goals = goals
         self.last_labels = difficulty_labels(success, self.r_min, self.r_max) if len(goals) else np.zeros(0, int)
-        labels = goid_labels(success, self.r_min, self.r_max) if len(goals) else np.zeros(0, np.float32)
+        labels = (self.last_labels == GOID).astype(np.float32)  # the GAN's binary labels (goid_labels)
         goid_fraction = float(labels.mean()) if len(labels) else 0.0
 
         losses = {"d_loss": np.nan, "g_loss": np.nan}
