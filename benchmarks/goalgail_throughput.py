@@ -9,9 +9,12 @@ the parent and loaded from their ``.npz`` by the GoalGAIL runs (140 KiB of array
 * ``sb3``: ``stable_baselines3.DDPG`` + ``HerReplayBuffer``
 * ``sb3_352``: the same with batch 352: as many rows per gradient step as ``goalgail`` (the identical-batch
   reference for it; the table's "vs sb3, same rows" column divides by the ``sb3*`` run with equal rows)
+* ``sb3_352_fused``: ``sb3_352`` with PyTorch's fused Adam (GoalGAIL's default optimiser): what the same
+  optimiser gives SB3 itself
 * ``her``: ``GoalGAIL(mode="her")`` (same algorithm as ``sb3``: measures the subclass and buffer overhead)
 * ``goalgail``: ``GoalGAIL(mode="goalgail")``, 20 expert demos, 256 agent + 96 demo rows per gradient step, one
   discriminator update every 2 gradient steps (the benchmark's configuration)
+* ``goalgail_sb3adam``: ``goalgail`` with SB3's default (unfused) Adam, ``policy_kwargs`` ``optimizer_kwargs={}``
 * ``goalgail_256``: the same with 160 agent + 96 demo rows: as many rows per gradient step as ``sb3``
 * ``goalgail_256_dtf4``: ``goalgail_256`` with ``disc_train_freq=4`` (one discriminator update every 4 gradient
   steps instead of 2: half the discriminator's training compute; an algorithmic change, not the default)
@@ -43,7 +46,7 @@ import tempfile
 import time
 
 DEMO_ARRAYS = ("observation", "achieved_goal", "desired_goal", "actions")
-RUNS = ("sb3", "sb3_352", "her", "goalgail", "goalgail_256", "goalgail_256_dtf4")
+RUNS = ("sb3", "sb3_352", "sb3_352_fused", "her", "goalgail", "goalgail_sb3adam", "goalgail_256", "goalgail_256_dtf4")
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "goalgail")
 
@@ -60,7 +63,7 @@ def child(name: str, steps: int, warmup: int, buffer_size: int, demos_path: str,
     import torch as th
 
     th.set_num_threads(1)
-    from goalgail_fetch import ENV_ID, make_env, make_model
+    from goalgail_fetch import DDPG_KWARGS, ENV_ID, make_env, make_model
 
     from sb3_goalgan.demos.dataset import Demonstrations
 
@@ -70,8 +73,13 @@ def child(name: str, steps: int, warmup: int, buffer_size: int, demos_path: str,
     demos = Demonstrations.load(demos_path) if method == "goalgail" else None
     venv = make_env(ENV_ID, 1, 0, normalize=False)
     algo_kwargs: dict = dict(buffer_size=buffer_size)
-    if name == "sb3_352":
+    if name.startswith("sb3_352"):
         algo_kwargs.update(batch_size=352)
+    policy_kwargs = dict(DDPG_KWARGS["policy_kwargs"])
+    if name == "sb3_352_fused":
+        algo_kwargs.update(policy_kwargs=dict(policy_kwargs, optimizer_kwargs=dict(fused=True)))
+    if name == "goalgail_sb3adam":
+        algo_kwargs.update(policy_kwargs=dict(policy_kwargs, optimizer_kwargs={}))
     if name.startswith("goalgail_256"):
         algo_kwargs.update(batch_size=256 - 96, demo_batch_size=96)
     if name.endswith("_dtf4"):
@@ -221,11 +229,12 @@ def main() -> None:
         "| memory vs sb3 |",
         "|---|---|---|---|---|---|---|",
     ]
-    # SB3 speed per batch composition: the identical-network, identical-batch reference of each run.
+    # SB3 speed per batch composition (SB3's defaults, unfused Adam): the identical-network, identical-batch
+    # reference of each run.
     sb3_by_rows = {
         results[0]["rows_per_gradient_step"]: median([r["env_steps_per_second"] for r in results])
         for name, results in runs.items()
-        if name.startswith("sb3")
+        if name in ("sb3", "sb3_352")
     }
     for name, results in runs.items():
         sps = median([r["env_steps_per_second"] for r in results])

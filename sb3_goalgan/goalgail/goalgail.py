@@ -55,6 +55,11 @@ WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
 _OWN_BUFFER_KWARGS = ("demo_batch_size", "demo_relabel_prob")
 
 
+def _fused_adam_available(device: th.device) -> bool:
+    """PyTorch's fused Adam runs on CPU (torch >= 2.4) and CUDA; other devices keep the default Adam."""
+    return device.type in ("cpu", "cuda")
+
+
 class GoalGAIL(DDPG):
     """goalGAIL (Ding et al. 2019) on top of SB3's DDPG; every DDPG argument keeps its meaning.
 
@@ -125,7 +130,11 @@ class GoalGAIL(DDPG):
         (Q-filtered) of ||pi(s) - a_demo||^2 (Nair et al. use lambda_2 = 1 / N_D, hence the normalisation)
     :param bc_q_filter: Only clone demo actions the critic rates higher than the policy's, Q(s, a_demo) >
         Q(s, pi(s)) (Nair et al.'s Q-filter)
-    :param learning_rate: see :class:`~stable_baselines3.DDPG`, and all the following DDPG arguments
+    :param learning_rate: see :class:`~stable_baselines3.DDPG`, and all the following DDPG arguments. One
+        difference in ``policy_kwargs``: without ``optimizer_kwargs`` the actor's and critic's Adam (and the
+        discriminator's) use PyTorch's fused implementation on CPU / CUDA, the same update in one kernel per
+        step (2.7 -> 1.0 ms per step of a 3 x 256 critic on one CPU thread); ``optimizer_kwargs={}`` gives SB3's
+        default Adam
     :param _init_setup_model: Whether or not to build the networks at the creation of the instance
     """
 
@@ -203,6 +212,10 @@ class GoalGAIL(DDPG):
             device=device,
             _init_setup_model=False,
         )
+        if _fused_adam_available(self.device) and "optimizer_kwargs" not in self.policy_kwargs and (
+            self.policy_kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam
+        ):
+            self.policy_kwargs = {**self.policy_kwargs, "optimizer_kwargs": {"fused": True}}
         # Argument checks that do not need the env or the demonstrations; the defaults are valid, so these
         # pass when ``load`` builds an empty instance (``_init_setup_model=False``) before restoring the data.
         _check_choice("mode", mode, MODES)
@@ -349,10 +362,12 @@ class GoalGAIL(DDPG):
                 activation_fn=self.disc_activation_fn,
             ).to(self.device)
             # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module, so that
-            # "discriminator.optimizer" can be listed in _get_torch_save_params. foreach: one fused update of the
-            # six small tensors (measured 0.9 vs 1.3 ms per step on one CPU thread; same arithmetic).
+            # "discriminator.optimizer" can be listed in _get_torch_save_params. Fused (else foreach): one update
+            # of the six small tensors instead of six (same arithmetic).
+            fused = _fused_adam_available(self.device)
             self.discriminator.optimizer = th.optim.Adam(  # type: ignore[assignment]
-                self.discriminator.parameters(), lr=self.disc_learning_rate, foreach=True
+                self.discriminator.parameters(), lr=self.disc_learning_rate,
+                **(dict(fused=True) if fused else dict(foreach=True)),
             )
         else:
             self.discriminator = None

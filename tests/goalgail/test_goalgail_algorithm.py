@@ -58,12 +58,22 @@ def test_learn_every_mode(mode: str, demos) -> None:
 
 
 def test_her_mode_equals_sb3_ddpg_her() -> None:
-    kwargs = dict(learning_starts=100, batch_size=32, policy_kwargs=dict(net_arch=[32, 32]), seed=3, device="cpu")
+    # optimizer_kwargs={}: SB3's Adam (GoalGAIL's default is the fused one, the same update up to rounding).
+    policy_kwargs = dict(net_arch=[32, 32], optimizer_kwargs={})
+    kwargs = dict(learning_starts=100, batch_size=32, policy_kwargs=policy_kwargs, seed=3, device="cpu")
     kwargs.update(train_freq=(1, "episode"), gradient_steps=5)
     sb3 = DDPG("MultiInputPolicy", ENV_ID, replay_buffer_class=HerReplayBuffer, **kwargs).learn(200)
     ours = GoalGAIL("MultiInputPolicy", ENV_ID, mode="her", **kwargs).learn(200)
     for (name, a), (_, b) in zip(sb3.policy.state_dict().items(), ours.policy.state_dict().items()):
         assert th.equal(a, b), name
+
+
+def test_default_optimizers_are_fused(demos) -> None:
+    model = GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, **FAST)
+    optimizers = (model.actor.optimizer, model.critic.optimizer, model.discriminator.optimizer)
+    assert all(opt.defaults["fused"] for opt in optimizers)
+    sb3_adam = GoalGAIL("MultiInputPolicy", ENV_ID, mode="her", policy_kwargs=dict(optimizer_kwargs={}), device="cpu")
+    assert not sb3_adam.actor.optimizer.defaults["fused"]
 
 
 def _params(model: GoalGAIL) -> list[th.Tensor]:
