@@ -47,6 +47,9 @@ from sb3_goalgan.goals.coverage import evaluate_coverage
 METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
 LABEL_SOURCES = ("rollouts", "episodes", "both")
 _GAN_METHODS = ("goalgan", "fit_all")
+# Only Goal GAN chooses goals by their labels; the other methods get labels from their training episodes alone
+# (free, for the logs), so that no baseline pays env steps for labelling rollouts it does not use.
+_LABEL_ROLLOUT_METHODS = ("goalgan",)
 
 
 class GoalGANCallback(BaseCallback):
@@ -59,7 +62,8 @@ class GoalGANCallback(BaseCallback):
     :param r_min: lower success bound of a GOID goal (paper: 0.1)
     :param r_max: upper success bound of a GOID goal (paper: 0.9)
     :param n_rollouts: extra labelling rollouts per goal (0: label from training episodes only)
-    :param label_source: ``"rollouts"``, ``"episodes"`` or ``"both"`` (pooled outcomes)
+    :param label_source: ``"rollouts"``, ``"episodes"`` or ``"both"`` (pooled outcomes); Goal GAN's only: the
+        baselines, which do not choose goals by label, label from their training episodes (free, logged only)
     :param gan_iterations: GAN minibatch steps per outer iteration (original code: 200-300)
     :param init_gan_iterations: GAN steps of the initial fit to goals the untrained policy reaches
     :param init_episodes: episodes of the untrained policy whose achieved goals initialise the GAN
@@ -114,7 +118,7 @@ class GoalGANCallback(BaseCallback):
         if label_source not in LABEL_SOURCES:
             raise ValueError(f"unknown label_source {label_source!r}; choose one of {LABEL_SOURCES}")
         check_success_bounds(r_min, r_max)
-        if label_source in ("rollouts", "both") and n_rollouts < 1 and method != "uniform":
+        if label_source in ("rollouts", "both") and n_rollouts < 1 and method in _LABEL_ROLLOUT_METHODS:
             raise ValueError(f"label_source={label_source!r} needs n_rollouts >= 1")
         if method == "oracle" and n_rollouts < 1:
             raise ValueError("the oracle estimates success with rollouts: it needs n_rollouts >= 1")
@@ -311,14 +315,14 @@ class GoalGANCallback(BaseCallback):
         n = len(goals)
         wins = np.zeros(n)
         tries = np.zeros(n)
-        if self.label_source in ("episodes", "both"):
+        if self.label_source in ("episodes", "both") or self.method not in _LABEL_ROLLOUT_METHODS:
             ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
             ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
             valid = (ids >= 0) & (ids < n)
             rate, counts = success_per_goal(ids[valid], ok[valid], n)
             wins += np.nan_to_num(rate) * counts
             tries += counts
-        if self.label_source in ("rollouts", "both") and self.method != "uniform":
+        if self.label_source in ("rollouts", "both") and self.method in _LABEL_ROLLOUT_METHODS:
             wins += self._rollout_success(goals) * self.n_rollouts
             tries += self.n_rollouts
         with np.errstate(invalid="ignore", divide="ignore"):

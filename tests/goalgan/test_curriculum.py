@@ -88,7 +88,8 @@ def test_every_method_runs_with_two_envs(method):
     goals = np.concatenate([g for g in env.get_attr("goals")])
     assert goals.shape[1] == 2
     np.testing.assert_array_equal(env.get_attr("goals")[0], env.get_attr("goals")[1])
-    assert cb.curriculum_env_steps > 0 or method in ("uniform", "uniform_l2")
+    # Labelling rollouts are Goal GAN's alone: the uniform baselines spend no env steps on the curriculum.
+    assert (cb.curriculum_env_steps == 0) == (method in ("uniform", "uniform_l2"))
     assert env.get_attr("reward_type")[0] == ("l2" if method == "uniform_l2" else "env")
     if method in ("uniform", "uniform_l2"):  # goals cover the whole box, feasible or not
         assert np.abs(goals[:, 0]).max() > 1.0
