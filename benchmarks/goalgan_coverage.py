@@ -31,8 +31,9 @@ from sb3_goalgan.goalgan.experiment import run_curriculum
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "goalgan")
 
-# Learner and curriculum settings per suite. Labels come from the training episodes (free) topped up with one
-# extra rollout per goal; the oracle's rejection sampling pays for its own rollouts.
+# Learner and curriculum settings per suite. Goal GAN's labels come from the training episodes (free) topped up
+# with one extra rollout per goal (the baselines label from episodes only); the oracle's rejection sampling pays for
+# its own rollouts.
 # GAN: c = 1 (the original code's generator target). With the paper's c = 0 the generator drifted to a corner of
 # the 2-D point mass's goal box, outside the feasible slab (7.5% of goals feasible, coverage 0.29 after 185k env
 # steps), because D(g) = 0 is also met far from the data; c = 1 reached coverage 1.0 after 107k env steps.
