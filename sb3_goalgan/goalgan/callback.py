@@ -315,14 +315,15 @@ class GoalGANCallback(BaseCallback):
         n = len(goals)
         wins = np.zeros(n)
         tries = np.zeros(n)
-        if self.label_source in ("episodes", "both") or self.method not in _LABEL_ROLLOUT_METHODS:
+        label_source = self.label_source if self.method in _LABEL_ROLLOUT_METHODS else "episodes"
+        if label_source in ("episodes", "both"):
             ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
             ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
             valid = (ids >= 0) & (ids < n)
             rate, counts = success_per_goal(ids[valid], ok[valid], n)
             wins += np.nan_to_num(rate) * counts
             tries += counts
-        if self.label_source in ("rollouts", "both") and self.method in _LABEL_ROLLOUT_METHODS:
+        if label_source in ("rollouts", "both"):
             wins += self._rollout_success(goals) * self.n_rollouts
             tries += self.n_rollouts
         with np.errstate(invalid="ignore", divide="ignore"):
