@@ -46,6 +46,7 @@ from sb3_goalgan.goals.coverage import evaluate_coverage
 
 METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
 LABEL_SOURCES = ("rollouts", "episodes", "both")
+GOAL_NOISE_SCALES = ("bounds", "spread")
 _GAN_METHODS = ("goalgan", "fit_all")
 # Only Goal GAN chooses goals by their labels; the other methods get labels from their training episodes alone
 # (free, for the logs), so that no baseline pays env steps for labelling rollouts it does not use.
@@ -73,6 +74,11 @@ class GoalGANCallback(BaseCallback):
         half-width per dimension (the GAN's normalised space). 0.1 = the original point_nd code's 0.5 on its
         [-5, 5] goal box: the noise is what puts goals past the policy's frontier, where the GOID goals are
         (0.05 left the 4-D point mass at 0.85 coverage after 500k env steps, 0.1 reached 1.0)
+    :param goal_noise_scale: what ``goal_noise_std`` is a fraction of, per dimension: ``"bounds"`` (the goal-space
+        half-width, the original code's fixed noise) or ``"spread"`` (the standard deviation of the freshly
+        generated goals). A fixed noise is the same in every dimension, so where the feasible goals fill only a
+        thin slice of the box (the point mass's [-0.3, 0.3] dims) most noisy goals leave the feasible set;
+        a noise scaled to the generated goals' spread stays inside what the GAN has learnt is worth trying
     :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
         ``n_goals`` candidates per outer iteration
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
@@ -103,6 +109,7 @@ class GoalGANCallback(BaseCallback):
         buffer_fraction: float = 1.0 / 3.0,
         coll_eps: float = 0.3,
         goal_noise_std: float = 0.1,
+        goal_noise_scale: str = "bounds",
         oracle_max_batches: int = 5,
         label_env: gym.Env | str | None = None,
         label_deterministic: bool = False,
@@ -117,6 +124,8 @@ class GoalGANCallback(BaseCallback):
             raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
         if label_source not in LABEL_SOURCES:
             raise ValueError(f"unknown label_source {label_source!r}; choose one of {LABEL_SOURCES}")
+        if goal_noise_scale not in GOAL_NOISE_SCALES:
+            raise ValueError(f"unknown goal_noise_scale {goal_noise_scale!r}; choose one of {GOAL_NOISE_SCALES}")
         check_success_bounds(r_min, r_max)
         if label_source in ("rollouts", "both") and n_rollouts < 1 and method in _LABEL_ROLLOUT_METHODS:
             raise ValueError(f"label_source={label_source!r} needs n_rollouts >= 1")
@@ -138,6 +147,7 @@ class GoalGANCallback(BaseCallback):
         self.buffer_fraction = buffer_fraction
         self.coll_eps = coll_eps
         self.goal_noise_std = goal_noise_std
+        self.goal_noise_scale = goal_noise_scale
         self.oracle_max_batches = oracle_max_batches
         self.label_deterministic = label_deterministic
         self.gan_kwargs = gan_kwargs or {}
@@ -360,8 +370,11 @@ class GoalGANCallback(BaseCallback):
         n_old = min(int(round(self.buffer_fraction * self.n_goals)), len(self.buffer))
         new = self.gan.sample(self.n_goals - n_old)
         if self.goal_noise_std > 0:
-            half_width = 0.5 * (adapter.goal_high - adapter.goal_low)
-            new = new + self.rng.normal(size=new.shape).astype(np.float32) * self.goal_noise_std * half_width
+            if self.goal_noise_scale == "spread":
+                scale = new.std(axis=0)
+            else:
+                scale = 0.5 * (adapter.goal_high - adapter.goal_low)
+            new = new + self.rng.normal(size=new.shape).astype(np.float32) * self.goal_noise_std * scale
         goals = np.concatenate([new, self.buffer.sample(n_old)])
         return np.clip(goals, adapter.goal_low, adapter.goal_high).astype(np.float32)
 

@@ -71,10 +71,26 @@ def test_callback_bad_input_and_unwrapped_env():
         GoalGANCallback(r_min=0.9, r_max=0.1)
     with pytest.raises(ValueError, match="label_source"):
         GoalGANCallback(label_source="magic")
+    with pytest.raises(ValueError, match="goal_noise_scale"):
+        GoalGANCallback(goal_noise_scale="huge")
     env = make_vec_env(PM2, n_envs=1)
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
     with pytest.raises(ValueError, match="GoalCurriculumWrapper"):
         model.learn(64, callback=GoalGANCallback())
+
+
+@pytest.mark.parametrize("scale", ["bounds", "spread"])
+def test_goal_noise_follows_its_scale(scale):
+    env = make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
+    callback = GoalGANCallback(n_goals=300, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
+    callback.init_callback(model)
+    # GAN goals spread along dim 0 (std 0.5) and not at all along dim 1.
+    fake = np.stack([np.random.default_rng(0).normal(0.0, 0.5, 300), np.full(300, 2.0)], axis=1).astype(np.float32)
+    callback.gan.sample = lambda n: fake[:n]
+    noise = callback._next_goals() - fake
+    expected_std = 0.1 * (np.array([0.5, 0.0]) if scale == "spread" else np.array([5.0, 5.0]))
+    np.testing.assert_allclose(noise.std(axis=0), expected_std, rtol=0.15, atol=1e-6)
 
 
 @pytest.mark.parametrize("method", ["goalgan", "fit_all", "uniform", "uniform_l2", "oracle"])
