@@ -85,12 +85,16 @@ def test_goal_noise_follows_its_scale(scale):
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
     callback = GoalGANCallback(n_goals=300, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
     callback.init_callback(model)
-    # GAN goals spread along dim 0 (std 0.5) and not at all along dim 1.
-    fake = np.stack([np.random.default_rng(0).normal(0.0, 0.5, 300), np.full(300, 2.0)], axis=1).astype(np.float32)
+    callback.buffer_fraction = 0.0
+    fake = np.tile(np.array([[0.5, 2.0]], dtype=np.float32), (300, 1))
     callback.gan.sample = lambda n: fake[:n]
-    noise = callback._next_goals() - fake
-    expected_std = 0.1 * (np.array([0.5, 0.0]) if scale == "spread" else np.array([5.0, 5.0]))
-    np.testing.assert_allclose(noise.std(axis=0), expected_std, rtol=0.15, atol=1e-6)
+    # An empty buffer: both scales fall back to the half-width (5).
+    np.testing.assert_allclose((callback._next_goals() - fake).std(axis=0), [0.5, 0.5], rtol=0.15)
+    # GOID goals so far spread along dim 0 (std 1) and barely along dim 1 (std 0.01).
+    rng = np.random.default_rng(0)
+    callback.buffer.goals = np.stack([rng.normal(0, 1, 500), rng.normal(0, 0.01, 500)], axis=1).astype(np.float32)
+    expected_std = 0.1 * (np.array([1.0, 0.01]) if scale == "spread" else np.array([5.0, 5.0]))
+    np.testing.assert_allclose((callback._next_goals() - fake).std(axis=0), expected_std, rtol=0.15)
 
 
 @pytest.mark.parametrize("method", ["goalgan", "fit_all", "uniform", "uniform_l2", "oracle"])
