@@ -76,7 +76,7 @@ class GoalGANCallback(BaseCallback):
         (0.05 left the 4-D point mass at 0.85 coverage after 500k env steps, 0.1 reached 1.0)
     :param goal_noise_scale: what ``goal_noise_std`` is a fraction of, per dimension: ``"bounds"`` (the goal-space
         half-width, the original code's fixed noise) or ``"spread"`` (the standard deviation of the goal buffer,
-        i.e. of every GOID goal found so far; the half-width while it holds fewer than two goals). A fixed noise
+        i.e. of every GOID goal found so far; the generated goals' spread while it holds fewer than two). A fixed noise
         is the same in every dimension, so where the feasible goals fill only a thin slice of the box (the point
         mass's [-0.3, 0.3] dims) most noisy goals leave the feasible set. The buffer, unlike the freshly
         generated goals, only grows: scaling to the generated goals' own spread collapsed the 6-D point mass's
@@ -372,8 +372,8 @@ class GoalGANCallback(BaseCallback):
         n_old = min(int(round(self.buffer_fraction * self.n_goals)), len(self.buffer))
         new = self.gan.sample(self.n_goals - n_old)
         if self.goal_noise_std > 0:
-            if self.goal_noise_scale == "spread" and len(self.buffer) >= 2:
-                scale = self.buffer.goals.std(axis=0)
+            if self.goal_noise_scale == "spread":
+                scale = (self.buffer.goals if len(self.buffer) >= 2 else new).std(axis=0)
             else:
                 scale = 0.5 * (adapter.goal_high - adapter.goal_low)
             new = new + self.rng.normal(size=new.shape).astype(np.float32) * self.goal_noise_std * scale

@@ -86,12 +86,13 @@ def test_goal_noise_follows_its_scale(scale):
     callback = GoalGANCallback(n_goals=300, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
     callback.init_callback(model)
     callback.buffer_fraction = 0.0
-    fake = np.tile(np.array([[0.5, 2.0]], dtype=np.float32), (300, 1))
-    callback.gan.sample = lambda n: fake[:n]
-    # An empty buffer: both scales fall back to the half-width (5).
-    np.testing.assert_allclose((callback._next_goals() - fake).std(axis=0), [0.5, 0.5], rtol=0.15)
-    # GOID goals so far spread along dim 0 (std 1) and barely along dim 1 (std 0.01).
     rng = np.random.default_rng(0)
+    fake = np.stack([rng.normal(0.5, 0.2, 300), np.full(300, 2.0)], axis=1).astype(np.float32)
+    callback.gan.sample = lambda n: fake[:n]
+    # While the buffer is empty, "spread" follows the generated goals (std 0.2 and 0 here).
+    expected_std = 0.1 * (np.array([0.2, 0.0]) if scale == "spread" else np.array([5.0, 5.0]))
+    np.testing.assert_allclose((callback._next_goals() - fake).std(axis=0), expected_std, rtol=0.15, atol=1e-6)
+    # GOID goals so far spread along dim 0 (std 1) and barely along dim 1 (std 0.01).
     callback.buffer.goals = np.stack([rng.normal(0, 1, 500), rng.normal(0, 0.01, 500)], axis=1).astype(np.float32)
     expected_std = 0.1 * (np.array([1.0, 0.01]) if scale == "spread" else np.array([5.0, 5.0]))
     np.testing.assert_allclose((callback._next_goals() - fake).std(axis=0), expected_std, rtol=0.15)
