@@ -83,9 +83,8 @@ def test_callback_bad_input_and_unwrapped_env():
 def test_goal_noise_follows_its_scale(scale):
     env = make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
-    callback = GoalGANCallback(n_goals=300, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
+    callback = GoalGANCallback(n_goals=300, buffer_fraction=0.0, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
     callback.init_callback(model)
-    callback.buffer_fraction = 0.0
     rng = np.random.default_rng(0)
     fake = np.stack([rng.normal(0.5, 0.2, 300), np.full(300, 2.0)], axis=1).astype(np.float32)
     callback.gan.sample = lambda n: fake[:n]
