@@ -80,7 +80,7 @@ class GoalGANCallback(BaseCallback):
         is the same in every dimension, so where the feasible goals fill only a thin slice of the box (the point
         mass's [-0.3, 0.3] dims) most noisy goals leave the feasible set. The buffer, unlike the freshly
         generated goals, only grows: scaling to the generated goals' own spread collapsed the 6-D point mass's
-        curriculum (the GAN narrowed, the noise with it, and from ~300k env steps every goal was too easy)
+        curriculum (the GAN narrowed, the noise with it, and from ~320k env steps 99% of the goals were too easy)
     :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
         ``n_goals`` candidates per outer iteration
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
