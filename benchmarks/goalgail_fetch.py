@@ -43,9 +43,7 @@ import glob
 import json
 import os
 import platform
-import random
 import shlex
-import shutil
 import sys
 import time
 from typing import Any
@@ -60,6 +58,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from sb3_goalgan.checkpoint import TrainingCheckpoint
 from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
 from sb3_goalgan.demos.record import record_demonstrations
@@ -246,54 +245,6 @@ def make_eval_env(env_id: str, seed: int, normalize: bool, n_envs: int = 10) -> 
     return venv
 
 
-class JobCheckpoint:
-    """Model, replay buffer, VecNormalize statistics, RNG states and progress of one job, saved after each
-    evaluation so that a job stopped (e.g. at a session's end) resumes there instead of from scratch.
-
-    Saved only at a chunk boundary: ``learn`` has returned, so the last 100-step block is trained and the last
-    50-step Fetch episode is complete in the buffer. A resumed job starts a fresh episode on a freshly created
-    (and seeded) env, so it is not bit-identical to an uninterrupted run; the RNG states are restored because
-    SB3's ``load`` reseeds torch / numpy with the job's seed, which would replay the first chunk's noise.
-    """
-
-    def __init__(self, folder: str, name: str) -> None:
-        self.folder = os.path.join(folder, name)
-        self.meta_path = os.path.join(self.folder, "meta.json")
-
-    def exists(self) -> bool:
-        return os.path.exists(self.meta_path)
-
-    def save(self, model: DDPG, venv: VecEnv, meta: dict[str, Any]) -> None:
-        os.makedirs(self.folder, exist_ok=True)
-        model.save(os.path.join(self.folder, "model.zip"))
-        model.save_replay_buffer(os.path.join(self.folder, "replay_buffer.pkl"))
-        if isinstance(venv, VecNormalize):
-            venv.save(os.path.join(self.folder, "vecnormalize.pkl"))
-        th.save(dict(torch=th.get_rng_state(), numpy=np.random.get_state(), python=random.getstate()),
-                os.path.join(self.folder, "rng.pt"))
-        tmp = self.meta_path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(meta, f)
-        os.replace(tmp, self.meta_path)  # meta last: a checkpoint without meta.json is ignored
-
-    def load(self, venv: VecEnv) -> tuple[GoalGAIL, VecEnv, dict[str, Any]]:
-        vecnorm_path = os.path.join(self.folder, "vecnormalize.pkl")
-        if isinstance(venv, VecNormalize):
-            venv = VecNormalize.load(vecnorm_path, venv.venv)
-        model = GoalGAIL.load(os.path.join(self.folder, "model.zip"), env=venv, device="cpu")
-        model.load_replay_buffer(os.path.join(self.folder, "replay_buffer.pkl"))
-        rng = th.load(os.path.join(self.folder, "rng.pt"), weights_only=False)
-        th.set_rng_state(rng["torch"])
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
-        with open(self.meta_path) as f:
-            meta = json.load(f)
-        return model, venv, meta
-
-    def remove(self) -> None:
-        shutil.rmtree(self.folder, ignore_errors=True)
-
-
 def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -> dict[str, Any] | None:
     """Train one job in chunks of ``eval_every`` env steps, evaluating (and checkpointing) after each chunk."""
     name = job_name(demos_kind, method, seed)
@@ -304,10 +255,10 @@ def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -
     demos, demo_info = make_demos(demos_kind, args.n_demos, seed)
     venv = make_env(ENV_ID, args.n_envs, seed, args.normalize)
     eval_env = make_eval_env(ENV_ID, 1_000_000 + seed, args.normalize)
-    checkpoint = JobCheckpoint(args.checkpoints, name) if args.checkpoints else None
+    # Saved at chunk ends: every 10k env steps, a multiple of the 50-step episode, so no episode is cut.
+    checkpoint = TrainingCheckpoint(os.path.join(args.checkpoints, name)) if args.checkpoints else None
     if checkpoint is not None and checkpoint.exists():
-        model, venv, meta = checkpoint.load(venv)
-        meta["resumed"] += 1
+        model, venv, meta = checkpoint.load(GoalGAIL, venv)
         print(f"resume {name} at {model.num_timesteps} env steps", flush=True)
     else:
         model = make_model(method, venv, demos, seed, n_envs=args.n_envs)
@@ -338,7 +289,7 @@ def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -
             meta["history"] = history
             meta["elapsed_seconds"] += time.time() - session_start
             session_start = time.time()
-            checkpoint.save(model, venv, meta)
+            checkpoint.save(model, meta, venv=venv)
     meta["elapsed_seconds"] += time.time() - session_start
     final = history[-1][1]
     summary = dict(

@@ -2,7 +2,9 @@
 
 One job = one (env, method, seed). Each job appends rows ``method,env,seed,env_steps,coverage`` to its own CSV in
 ``benchmarks/results/goalgan/`` and writes a JSON summary (labelling share of env steps, curriculum share of
-wall time, the command); a job whose JSON exists is skipped, so an interrupted suite resumes.
+wall time, the command); a job whose JSON exists is skipped. After every evaluation a job saves a checkpoint
+(learner, replay buffer, curriculum state, RNG states; under ``RESULTS/checkpoints/``, git-ignored), and rerunning
+the same command resumes an interrupted job from its last evaluation, so long jobs can span sessions.
 
 Examples::
 
@@ -26,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_goalgan.checkpoint import TrainingCheckpoint
 from sb3_goalgan.goalgan.callback import METHODS
 from sb3_goalgan.goalgan.experiment import run_curriculum
 
@@ -104,6 +107,7 @@ def run_job(
     verbose: int,
     callback_overrides: dict[str, Any] | None = None,
     tag: str = "",
+    checkpoints: str | None = None,
 ) -> None:
     cfg = SUITES[suite]
     name = job_name(suite + (f"-{tag}" if tag else ""), env_id, method, seed)
@@ -111,8 +115,9 @@ def run_job(
     if os.path.exists(json_path):
         print(f"skip {name} (done)")
         return
-    if os.path.exists(csv_path):
-        os.remove(csv_path)  # an interrupted job restarts from scratch
+    checkpoint_dir = os.path.join(checkpoints, name) if checkpoints else None
+    if os.path.exists(csv_path) and not (checkpoint_dir and TrainingCheckpoint(checkpoint_dir).exists()):
+        os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
     if method == "oracle" and not callback_kwargs["n_rollouts"]:
         callback_kwargs.update(ORACLE_OVERRIDES)
@@ -129,6 +134,7 @@ def run_job(
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
         csv_path=csv_path,
+        checkpoint_dir=checkpoint_dir,
         verbose=verbose,
     )
     summary = {"suite": suite, "tag": tag, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
@@ -213,7 +219,12 @@ def main() -> None:
     parser.add_argument("--summary", action="store_true", help="only write summary.md (a table of every job)")
     parser.add_argument("--verbose", type=int, default=1)
     parser.add_argument("--results", default=RESULTS, help="folder for the CSV / JSON / PNG files")
+    parser.add_argument("--checkpoints", default=None,
+                        help="folder for resumable job checkpoints (default: RESULTS/checkpoints, git-ignored); "
+                             "'' disables them")
     args = parser.parse_args()
+    if args.checkpoints is None:
+        args.checkpoints = os.path.join(args.results, "checkpoints")
     globals()["RESULTS"] = args.results
     os.makedirs(RESULTS, exist_ok=True)
     if args.summary:
@@ -227,7 +238,7 @@ def main() -> None:
             for method in args.methods:
                 for seed in args.seeds:
                     run_job(args.suite, env_id, method, seed, args.steps, args.eval_every, args.verbose,
-                            args.callback_kwargs, args.tag)
+                            args.callback_kwargs, args.tag, args.checkpoints)
     plot_all()
 
 

@@ -170,6 +170,8 @@ class GoalGANCallback(BaseCallback):
         self.label_history: list[dict[str, float]] = []
         self._last_iteration_step = 0
         self._pending_state: dict[str, Any] | None = None
+        # Episode outcomes taken from the envs by state_dict() before the outer iteration that labels them.
+        self._carried_records: list[dict[str, np.ndarray]] = []
         self.last_labels: np.ndarray | None = None  # difficulty labels of the last labelled set (for plots)
         self.last_labelled_goals: np.ndarray | None = None
 
@@ -237,7 +239,8 @@ class GoalGANCallback(BaseCallback):
         """Label the current goals, train the GAN, sample and push the next goal set."""
         assert self.goals is not None and self.buffer is not None
         start = time.perf_counter()
-        records = self.training_env.env_method("pop_episode_records")
+        records = self._carried_records + self.training_env.env_method("pop_episode_records")
+        self._carried_records = []
         success = self._estimate_success(self.goals, records)
         attempted = ~np.isnan(success)
         goals, success = self.goals[attempted], success[attempted]
@@ -400,7 +403,14 @@ class GoalGANCallback(BaseCallback):
 
     # -- persistence --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
-        """Everything a resumed run needs to continue the same curriculum."""
+        """Everything a resumed run needs to continue the same curriculum.
+
+        During training this includes the outcomes of the episodes finished since the last outer iteration (taken
+        from the envs and kept here until that iteration labels them), so a run resumed from a checkpoint saved
+        mid-iteration labels its goals from the same episodes, and the outer-iteration clock.
+        """
+        if getattr(self, "model", None) is not None and self.model.get_env() is not None and self.goals is not None:
+            self._carried_records += self.training_env.env_method("pop_episode_records")
         return {
             "method": self.method,
             "gan": None if self.gan is None else self.gan.state_dict(),
@@ -411,6 +421,8 @@ class GoalGANCallback(BaseCallback):
             "curriculum_env_steps": self.curriculum_env_steps,
             "curriculum_seconds": self.curriculum_seconds,
             "label_history": list(self.label_history),
+            "last_iteration_step": self._last_iteration_step,
+            "episode_records": list(self._carried_records),
         }
 
     def _apply_state(self, state: dict[str, Any]) -> None:
@@ -428,6 +440,8 @@ class GoalGANCallback(BaseCallback):
         self.curriculum_env_steps = state["curriculum_env_steps"]
         self.curriculum_seconds = state["curriculum_seconds"]
         self.label_history = list(state.get("label_history", []))
+        self._last_iteration_step = state.get("last_iteration_step", 0)
+        self._carried_records = list(state.get("episode_records", []))
 
     def save(self, path: str) -> None:
         th.save(self.state_dict(), path)

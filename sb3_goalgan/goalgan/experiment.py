@@ -8,7 +8,6 @@ paper's curves do.
 from __future__ import annotations
 
 import csv
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,6 +20,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_goalgan.checkpoint import TrainingCheckpoint
 from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals import make_adapter
@@ -103,6 +103,7 @@ class CurriculumRun:
     curriculum_env_steps: int = 0
     learner_env_steps: int = 0
     eval_seconds: float = 0.0
+    resumed: int = 0  # how many times the run was resumed from a checkpoint
     model: Any = None
     callback: Any = None
 
@@ -121,6 +122,7 @@ class CurriculumRun:
             "wall_seconds": self.wall_seconds,
             "curriculum_seconds": self.curriculum_seconds,
             "eval_seconds": self.eval_seconds,
+            "resumed_from_checkpoint": self.resumed,
             # Share of the *training* wall time (coverage evaluation excluded) spent labelling and training the GAN.
             "curriculum_share_of_train_time": self.curriculum_seconds / train if (train := self.wall_seconds
                                                                                    - self.eval_seconds) else 0.0,
@@ -147,15 +149,22 @@ def run_curriculum(
     env_kwargs: dict[str, Any] | None = None,
     adapter_kwargs: dict[str, Any] | None = None,
     csv_path: str | None = None,
+    checkpoint_dir: str | None = None,
     on_eval: Any = None,
     verbose: int = 0,
 ) -> CurriculumRun:
     """Train ``learner`` with curriculum ``method`` on ``env_id`` and measure coverage every ``eval_every`` env steps.
 
+    :param csv_path: this CSV (``method,env,seed,env_steps,coverage``) is rewritten with every row so far after
+        each evaluation
+    :param checkpoint_dir: if set, the run is saved there after each evaluation (learner, replay buffer,
+        curriculum, RNG states, rows: a :class:`~sb3_goalgan.checkpoint.TrainingCheckpoint`) and a call with the
+        same arguments resumes from the last save instead of starting over; the folder is removed at the end
     :param on_eval: optional ``f(run, model, callback)`` called after each evaluation (pictures, logging)
-    :param csv_path: rows are appended to this CSV (``method,env,seed,env_steps,coverage``) as they are measured
     """
     th.manual_seed(seed)
+    checkpoint = TrainingCheckpoint(checkpoint_dir) if checkpoint_dir else None
+    resuming = checkpoint is not None and checkpoint.exists()
     env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
@@ -164,9 +173,18 @@ def run_curriculum(
                                **(callback_kwargs or {}))
     run = CurriculumRun()
     rng = np.random.default_rng(seed)
+    meta: dict[str, Any] = {"resumed": 0}
+    if resuming:
+        assert checkpoint is not None
+        model, env, meta = checkpoint.load(type(model), env, callback=callback)
+        rng.bit_generator.state = meta["eval_rng"]
+        run.rows, run.wall_seconds, run.eval_seconds = meta["rows"], meta["wall_seconds"], meta["eval_seconds"]
+        run.resumed = meta["resumed"]
+        if verbose:
+            print(f"[{method}/{learner}/{env_id}/seed {seed}] resumed at {model.num_timesteps} learner env steps")
     eval_adapter = make_adapter(eval_env, **(adapter_kwargs or {}))
     eval_goals = eval_adapter.feasible_goals()
-    start = time.perf_counter()
+    start = time.perf_counter() - run.wall_seconds
 
     def evaluate(env_steps: int) -> None:
         eval_start = time.perf_counter()
@@ -177,22 +195,22 @@ def run_curriculum(
         row = {"method": method, "env": env_id, "seed": seed, "env_steps": env_steps, "coverage": result.coverage}
         run.rows.append(row)
         if csv_path:
-            new = not os.path.exists(csv_path)
-            with open(csv_path, "a", newline="") as f:
+            # Rewritten whole, so a resumed run never repeats a row measured after its last checkpoint.
+            with open(csv_path, "w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=RESULT_FIELDS)
-                if new:
-                    writer.writeheader()
-                writer.writerow(row)
+                writer.writeheader()
+                writer.writerows(run.rows)
         if verbose:
             print(f"[{method}/{learner}/{env_id}/seed {seed}] env steps {env_steps}: coverage {result.coverage:.3f}")
 
-    evaluate(0)
+    if not run.rows:
+        evaluate(0)
     # Chunks a multiple of the on-policy rollout so each learn() call ends on an update.
     chunk = eval_every
     rollout = getattr(model, "n_steps", 0) * n_envs
     if rollout:
         chunk = max(rollout, (eval_every // rollout) * rollout)
-    next_eval = eval_every
+    next_eval = (run.rows[-1]["env_steps"] // eval_every + 1) * eval_every
     while True:
         model.learn(chunk, callback=callback, reset_num_timesteps=False)
         total = callback.total_env_steps
@@ -202,6 +220,10 @@ def run_curriculum(
             if on_eval is not None:
                 on_eval(run, model, callback)
             next_eval = (total // eval_every + 1) * eval_every
+            if checkpoint is not None and total < total_env_steps:
+                meta.update(rows=run.rows, wall_seconds=time.perf_counter() - start, eval_seconds=run.eval_seconds,
+                            eval_rng=rng.bit_generator.state)
+                checkpoint.save(model, meta, venv=env, callback=callback)
         if total >= total_env_steps:
             break
     run.wall_seconds = time.perf_counter() - start
@@ -210,4 +232,6 @@ def run_curriculum(
     run.learner_env_steps = int(model.num_timesteps)
     run.model, run.callback = model, callback
     env.close()
+    if checkpoint is not None:
+        checkpoint.remove()
     return run

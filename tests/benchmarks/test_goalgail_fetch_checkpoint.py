@@ -1,4 +1,4 @@
-"""benchmarks/goalgail_fetch.py: a job checkpoint restores model, replay buffer, VecNormalize and RNG states."""
+"""TrainingCheckpoint on a goalgail_fetch.py job: restores model, replay buffer, VecNormalize and RNG states."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import sys
 import numpy as np
 import torch as th
 
+from sb3_goalgan.checkpoint import TrainingCheckpoint
 from sb3_goalgan.demos.record import record_demonstrations
+from sb3_goalgan.goalgail import GoalGAIL
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -33,14 +35,14 @@ def test_checkpoint_round_trip(tmp_path):
     venv = bench.make_env(env_id, 1, seed=0, normalize=True)
     model = bench.make_model("goalgail", venv, demos, seed=0, algo_kwargs=dict(buffer_size=1_000, learning_starts=50))
     model.learn(200, reset_num_timesteps=False)
-    ckpt = bench.JobCheckpoint(str(tmp_path), "job")
+    ckpt = TrainingCheckpoint(str(tmp_path / "job"))
     assert not ckpt.exists()
-    ckpt.save(model, venv, dict(history=[[0, 0.0], [200, 0.5]], resumed=0))
+    ckpt.save(model, dict(history=[[0, 0.0], [200, 0.5]], resumed=0), venv=venv)
     assert ckpt.exists()
     expected_noise = th.rand(3), np.random.rand(3)
 
     fresh = bench.make_env(env_id, 1, seed=0, normalize=True)
-    loaded, loaded_env, meta = ckpt.load(fresh)
+    loaded, loaded_env, meta = ckpt.load(GoalGAIL, fresh)
     # RNG states are the saved ones, not the job seed that SB3's load re-applies.
     assert th.equal(th.rand(3), expected_noise[0]) and np.array_equal(np.random.rand(3), expected_noise[1])
     assert meta["history"] == [[0, 0.0], [200, 0.5]]

@@ -251,3 +251,48 @@ def test_outer_iterations_keep_their_clock_across_learn_calls():
     for _ in range(3):  # 3 x 300 steps: iterations at 200, 400, 600 and 800
         model.learn(300, callback=cb, reset_num_timesteps=False)
     assert cb.iteration == 4
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
+    """A run stopped after an evaluation resumes from the checkpoint saved at the one before: learner, replay
+    buffer, curriculum and rows carry on (nothing retrained from scratch, no row repeated), and the checkpoint is
+    removed once the run ends."""
+    csv_path, ckpt = tmp_path / "job.csv", tmp_path / "ckpt"
+    kwargs = dict(
+        method="goalgan", learner="sac_her", seed=0, total_env_steps=3_000, eval_every=1_000,
+        # The first outer iteration (at 1,500 learner steps) comes after the first checkpoint: the checkpoint must
+        # carry the episode outcomes not yet labelled.
+        callback_kwargs=dict(n_goals=20, steps_per_iteration=1_500, label_source="both", n_rollouts=1,
+                             gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+        learner_kwargs=dict(learning_starts=300, batch_size=64, policy_kwargs=dict(net_arch=[32, 32])),
+        csv_path=str(csv_path), checkpoint_dir=str(ckpt),
+    )
+    seen = []
+
+    def stop_at_second_evaluation(run, model, callback):
+        seen.append((model.num_timesteps, callback.iteration, len(callback.label_history)))
+        if len(seen) == 2:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        run_curriculum(PM2, on_eval=stop_at_second_evaluation, **kwargs)
+    saved_steps, saved_iteration, _ = seen[0]
+    saved = th.load(ckpt / "callback.pt", weights_only=False)
+    assert saved["iteration"] == saved_iteration == 0 and saved["last_iteration_step"] == 0
+    assert sum(len(r["goal_id"]) for r in saved["episode_records"]) > 0  # finished, not yet labelled episodes
+    assert len(csv_path.read_text().splitlines()) == 1 + 3  # header, 0, first and (unsaved) second evaluation
+
+    run = run_curriculum(PM2, **kwargs)
+    assert run.resumed == 1 and not ckpt.exists()
+    steps = [r["env_steps"] for r in run.rows]
+    assert steps[0] == 0 and steps == sorted(set(steps)) and steps[-1] >= 3_000
+    lines = csv_path.read_text().splitlines()
+    assert len(lines) == 1 + len(run.rows) and lines[2].split(",")[3] == str(steps[1])
+    # The replay buffer holds every learner step of both sessions: the resumed run did not start from scratch.
+    assert run.model.num_timesteps > saved_steps and run.model.replay_buffer.pos == run.model.num_timesteps
+    assert run.callback.iteration >= 1 and run.callback._carried_records == []
+    assert run.summary()["resumed_from_checkpoint"] == 1
