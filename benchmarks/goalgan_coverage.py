@@ -72,10 +72,14 @@ SUITES: dict[str, dict[str, Any]] = {
     "umaze_sac": dict(
         env="PointMaze_UMaze-v3",
         learner="sac_her",
-        total_env_steps=80_000,
+        total_env_steps=150_000,
         eval_every=10_000,
         adapter_kwargs=dict(start_cell="first_free"),
-        callback_kwargs=dict(n_goals=20, steps_per_iteration=10_000, label_source="episodes", n_rollouts=0,
+        # Labels from the training episodes topped up with one rollout per goal. From the episodes alone (session
+        # 3, results in umaze_sac_episode_labels/) each of the 20 goals got 1-3 episodes per 10k steps, so its
+        # success estimate was 0, 1/2 or 1 and the GOID labels mostly chance (Goal GAN 0.66 vs uniform 0.80 at
+        # 150k). The baselines label from episodes only either way, so their runs are unchanged by this.
+        callback_kwargs=dict(n_goals=20, steps_per_iteration=10_000, label_source="both", n_rollouts=1,
                              gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN,
                              goal_noise_std=0.15),
     ),
