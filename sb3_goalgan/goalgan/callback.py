@@ -405,9 +405,9 @@ class GoalGANCallback(BaseCallback):
     def state_dict(self) -> dict[str, Any]:
         """Everything a resumed run needs to continue the same curriculum.
 
-        During training this includes the outcomes of the episodes finished since the last outer iteration (taken
-        from the envs and kept here until that iteration labels them), so a run resumed from a checkpoint saved
-        mid-iteration labels its goals from the same episodes, and the outer-iteration clock.
+        That includes the outer-iteration clock and, during training, the outcomes of the episodes finished since
+        the last outer iteration (taken from the envs and kept here until that iteration labels them), so that a
+        run resumed from a checkpoint saved mid-iteration labels its goals from the same episodes.
         """
         if getattr(self, "model", None) is not None and self.model.get_env() is not None and self.goals is not None:
             self._carried_records += self.training_env.env_method("pop_episode_records")
