@@ -164,7 +164,6 @@ def run_curriculum(
     """
     th.manual_seed(seed)
     checkpoint = TrainingCheckpoint(checkpoint_dir) if checkpoint_dir else None
-    resuming = checkpoint is not None and checkpoint.exists()
     env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
@@ -174,8 +173,7 @@ def run_curriculum(
     run = CurriculumRun()
     rng = np.random.default_rng(seed)
     meta: dict[str, Any] = {"resumed": 0}
-    if resuming:
-        assert checkpoint is not None
+    if checkpoint is not None and checkpoint.exists():
         model, env, meta = checkpoint.load(type(model), env, callback=callback)
         rng.bit_generator.state = meta["eval_rng"]
         run.rows, run.wall_seconds, run.eval_seconds = meta["rows"], meta["wall_seconds"], meta["eval_seconds"]

@@ -274,13 +274,13 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     seen = []
 
     def stop_at_second_evaluation(run, model, callback):
-        seen.append((model.num_timesteps, callback.iteration, len(callback.label_history)))
+        seen.append((model.num_timesteps, callback.iteration))
         if len(seen) == 2:
             raise _Interrupt
 
     with pytest.raises(_Interrupt):
         run_curriculum(PM2, on_eval=stop_at_second_evaluation, **kwargs)
-    saved_steps, saved_iteration, _ = seen[0]
+    saved_steps, saved_iteration = seen[0]
     saved = th.load(ckpt / "callback.pt", weights_only=False)
     assert saved["iteration"] == saved_iteration == 0 and saved["last_iteration_step"] == 0
     assert sum(len(r["goal_id"]) for r in saved["episode_records"]) > 0  # finished, not yet labelled episodes
