@@ -4,7 +4,8 @@ One job = one (env, method, seed). Each job appends rows ``method,env,seed,env_s
 ``benchmarks/results/goalgan/`` and writes a JSON summary (labelling share of env steps, curriculum share of
 wall time, the command); a job whose JSON exists is skipped. After every evaluation a job saves a checkpoint
 (learner, replay buffer, curriculum state, RNG states; under ``RESULTS/checkpoints/``, git-ignored), and rerunning
-the same command resumes an interrupted job from its last evaluation, so long jobs can span sessions.
+the same command resumes an interrupted job from its last evaluation, so long jobs can span sessions. A finished
+job keeps its last checkpoint: rerun with a larger ``--steps`` to extend it (its CSV and JSON are then updated).
 
 Examples::
 
@@ -116,10 +117,16 @@ def run_job(
     cfg = SUITES[suite]
     name = job_name(suite + (f"-{tag}" if tag else ""), env_id, method, seed)
     csv_path, json_path = os.path.join(RESULTS, name + ".csv"), os.path.join(RESULTS, name + ".json")
-    if os.path.exists(json_path):
-        print(f"skip {name} (done)")
-        return
     checkpoint_dir = os.path.join(checkpoints, name) if checkpoints else None
+    budget = steps or cfg["total_env_steps"]
+    if os.path.exists(json_path):
+        with open(json_path) as f:
+            done_steps = json.load(f)["env_steps"]
+        # A finished job keeps its last checkpoint, so a larger --steps extends it instead of starting over.
+        if not (budget > done_steps and checkpoint_dir and TrainingCheckpoint(checkpoint_dir).exists()):
+            print(f"skip {name} (done at {done_steps} env steps)")
+            return
+        print(f"extend {name} from {done_steps} to {budget} env steps")
     if os.path.exists(csv_path) and not (checkpoint_dir and TrainingCheckpoint(checkpoint_dir).exists()):
         os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
@@ -132,13 +139,14 @@ def run_job(
         method=method,
         learner=cfg["learner"],
         seed=seed,
-        total_env_steps=steps or cfg["total_env_steps"],
+        total_env_steps=budget,
         eval_every=eval_every or cfg["eval_every"],
         callback_kwargs=callback_kwargs,
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
         csv_path=csv_path,
         checkpoint_dir=checkpoint_dir,
+        keep_checkpoint=True,
         verbose=verbose,
     )
     summary = {"suite": suite, "tag": tag, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],

@@ -150,6 +150,7 @@ def run_curriculum(
     adapter_kwargs: dict[str, Any] | None = None,
     csv_path: str | None = None,
     checkpoint_dir: str | None = None,
+    keep_checkpoint: bool = False,
     on_eval: Any = None,
     verbose: int = 0,
 ) -> CurriculumRun:
@@ -160,6 +161,8 @@ def run_curriculum(
     :param checkpoint_dir: if set, the run is saved there after each evaluation (learner, replay buffer,
         curriculum, RNG states, rows: a :class:`~sb3_goalgan.checkpoint.TrainingCheckpoint`) and a call with the
         same arguments resumes from the last save instead of starting over; the folder is removed at the end
+    :param keep_checkpoint: also save after the last evaluation and keep the folder, so that a later call with a
+        larger ``total_env_steps`` extends the finished run (and one with the same budget trains no further)
     :param on_eval: optional ``f(run, model, callback)`` called after each evaluation (pictures, logging)
     """
     th.manual_seed(seed)
@@ -208,8 +211,9 @@ def run_curriculum(
     rollout = getattr(model, "n_steps", 0) * n_envs
     if rollout:
         chunk = max(rollout, (eval_every // rollout) * rollout)
-    next_eval = (run.rows[-1]["env_steps"] // eval_every + 1) * eval_every
-    while True:
+    total = run.rows[-1]["env_steps"]  # a checkpoint is saved right after an evaluation: where training stood
+    next_eval = (total // eval_every + 1) * eval_every
+    while total < total_env_steps:
         model.learn(chunk, callback=callback, reset_num_timesteps=False)
         total = callback.total_env_steps
         if total >= next_eval or total >= total_env_steps:
@@ -218,18 +222,16 @@ def run_curriculum(
             if on_eval is not None:
                 on_eval(run, model, callback)
             next_eval = (total // eval_every + 1) * eval_every
-            if checkpoint is not None and total < total_env_steps:
+            if checkpoint is not None and (keep_checkpoint or total < total_env_steps):
                 meta.update(rows=run.rows, wall_seconds=time.perf_counter() - start, eval_seconds=run.eval_seconds,
                             eval_rng=rng.bit_generator.state)
                 checkpoint.save(model, meta, venv=env, callback=callback)
-        if total >= total_env_steps:
-            break
     run.wall_seconds = time.perf_counter() - start
     run.curriculum_seconds = callback.curriculum_seconds
     run.curriculum_env_steps = callback.curriculum_env_steps
     run.learner_env_steps = int(model.num_timesteps)
     run.model, run.callback = model, callback
     env.close()
-    if checkpoint is not None:
+    if checkpoint is not None and not keep_checkpoint:
         checkpoint.remove()
     return run

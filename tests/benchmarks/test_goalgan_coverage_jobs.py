@@ -1,4 +1,5 @@
-"""benchmarks/goalgan_coverage.py: a job with a checkpoint resumes (its partial CSV kept), one without restarts."""
+"""benchmarks/goalgan_coverage.py: a job with a checkpoint resumes (its partial CSV kept) or, once finished, extends
+to a larger budget; one without restarts."""
 
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ def test_job_resumes_from_its_checkpoint_or_restarts(tmp_path, monkeypatch):
 
     def fake_run_curriculum(env_id, **kwargs):  # the training itself is tested in tests/goalgan
         calls.append(dict(kwargs, csv_existed=os.path.exists(kwargs["csv_path"])))
-        return CurriculumRun(rows=[dict(method="goalgan", env=env_id, seed=0, env_steps=10, coverage=0.5)])
+        return CurriculumRun(rows=[dict(method="goalgan", env=env_id, seed=0, env_steps=kwargs["total_env_steps"],
+                                        coverage=0.5)])
 
     monkeypatch.setattr(bench, "run_curriculum", fake_run_curriculum)
     name = bench.job_name("umaze_sac", "PointMaze_UMaze-v3", "goalgan", 0)
@@ -42,10 +44,16 @@ def test_job_resumes_from_its_checkpoint_or_restarts(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / f"{name}.json").read_text())
     assert summary["final_coverage"] == 0.5 and summary["callback_kwargs"]["label_source"] == "both"
 
+    assert calls[-1]["keep_checkpoint"]  # so a finished job can be extended
     bench.run_job(*args, checkpoints=str(checkpoints))  # done: skipped
     assert len(calls) == 1
+    longer = ("umaze_sac", "PointMaze_UMaze-v3", "goalgan", 0, 400_000, None, 0)
+    bench.run_job(*longer, checkpoints=str(checkpoints))  # a larger budget extends the finished job
+    assert len(calls) == 2 and calls[-1]["total_env_steps"] == 400_000 and calls[-1]["csv_existed"]
 
-    (tmp_path / f"{name}.json").unlink()
     (checkpoints / name / "meta.json").unlink()
+    bench.run_job(*longer, checkpoints=str(checkpoints))  # done, no checkpoint to extend: skipped
+    assert len(calls) == 2
+    (tmp_path / f"{name}.json").unlink()
     bench.run_job(*args, checkpoints=str(checkpoints))  # no checkpoint: a stale CSV is dropped, the job restarts
-    assert len(calls) == 2 and not calls[-1]["csv_existed"]
+    assert len(calls) == 3 and not calls[-1]["csv_existed"]

@@ -296,3 +296,30 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     assert run.model.num_timesteps > saved_steps and run.model.replay_buffer.pos == run.model.num_timesteps
     assert run.callback.iteration >= 1 and run.callback._carried_records == []
     assert run.summary()["resumed_from_checkpoint"] == 1
+
+
+def test_finished_run_with_kept_checkpoint_extends(tmp_path):
+    """``keep_checkpoint=True``: a finished run keeps its last state; the same budget trains no further, a larger
+    one carries on from where it ended (same replay buffer, rows continued)."""
+    csv_path, ckpt = tmp_path / "job.csv", tmp_path / "ckpt"
+    kwargs = dict(
+        method="goalgan", learner="sac_her", seed=0, eval_every=1_000,
+        callback_kwargs=dict(n_goals=10, steps_per_iteration=1_000, label_source="episodes",
+                             gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+        learner_kwargs=dict(learning_starts=300, batch_size=32, policy_kwargs=dict(net_arch=[16, 16])),
+        csv_path=str(csv_path), checkpoint_dir=str(ckpt), keep_checkpoint=True,
+    )
+    first = run_curriculum(PM2, total_env_steps=1_500, **kwargs)
+    assert (ckpt / "meta.json").exists()
+    ended_at = first.model.num_timesteps
+
+    again = run_curriculum(PM2, total_env_steps=1_500, **kwargs)
+    assert again.rows == first.rows and again.model.num_timesteps == ended_at
+
+    longer = run_curriculum(PM2, total_env_steps=3_000, **kwargs)
+    steps = [r["env_steps"] for r in longer.rows]
+    assert steps[: len(first.rows)] == [r["env_steps"] for r in first.rows]
+    assert steps == sorted(set(steps)) and steps[-1] >= 3_000 and len(steps) > len(first.rows)
+    assert longer.model.num_timesteps > ended_at and longer.model.replay_buffer.pos == longer.model.num_timesteps
+    # The call that trained no further saved nothing, so the counter on disk counts the extension alone.
+    assert longer.resumed == 1 and len(csv_path.read_text().splitlines()) == 1 + len(steps)
