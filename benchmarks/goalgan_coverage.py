@@ -118,16 +118,17 @@ def run_job(
     name = job_name(suite + (f"-{tag}" if tag else ""), env_id, method, seed)
     csv_path, json_path = os.path.join(RESULTS, name + ".csv"), os.path.join(RESULTS, name + ".json")
     checkpoint_dir = os.path.join(checkpoints, name) if checkpoints else None
+    has_checkpoint = checkpoint_dir is not None and TrainingCheckpoint(checkpoint_dir).exists()
     budget = steps or cfg["total_env_steps"]
     if os.path.exists(json_path):
         with open(json_path) as f:
             done_steps = json.load(f)["env_steps"]
         # A finished job keeps its last checkpoint, so a larger --steps extends it instead of starting over.
-        if not (budget > done_steps and checkpoint_dir and TrainingCheckpoint(checkpoint_dir).exists()):
+        if not (budget > done_steps and has_checkpoint):
             print(f"skip {name} (done at {done_steps} env steps)")
             return
         print(f"extend {name} from {done_steps} to {budget} env steps")
-    if os.path.exists(csv_path) and not (checkpoint_dir and TrainingCheckpoint(checkpoint_dir).exists()):
+    if os.path.exists(csv_path) and not has_checkpoint:
         os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
     if method == "oracle" and not callback_kwargs["n_rollouts"]:

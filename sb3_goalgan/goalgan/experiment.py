@@ -161,6 +161,7 @@ def run_curriculum(
     :param checkpoint_dir: if set, the run is saved there after each evaluation (learner, replay buffer,
         curriculum, RNG states, rows: a :class:`~sb3_goalgan.checkpoint.TrainingCheckpoint`) and a call with the
         same arguments resumes from the last save instead of starting over; the folder is removed at the end
+        (unless ``keep_checkpoint``)
     :param keep_checkpoint: also save after the last evaluation and keep the folder, so that a later call with a
         larger ``total_env_steps`` extends the finished run (and one with the same budget trains no further)
     :param on_eval: optional ``f(run, model, callback)`` called after each evaluation (pictures, logging)
