@@ -85,6 +85,11 @@ SUITES: dict[str, dict[str, Any]] = {
                              goal_noise_std=0.15),
     ),
 }
+# SAC + HER with the HER paper's -1 / 0 reward instead of the maze's 0 / 1. Episodes end on success, but
+# HerReplayBuffer's relabelled transitions keep their stored done = False and bootstrap past the relabelled goal:
+# with 0 / 1 that gives a goal state two value targets (1 where a real episode ends, up to 1 / (1 - gamma) where
+# a relabelled one goes on), with -1 / 0 both are 0.
+SUITES["umaze_sac_neg"] = {**SUITES["umaze_sac"], "reward_type": "negative_sparse"}
 
 # The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
 # other methods label from training episodes alone.
@@ -145,13 +150,14 @@ def run_job(
         callback_kwargs=callback_kwargs,
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
+        reward_type=cfg.get("reward_type", "env"),
         csv_path=csv_path,
         checkpoint_dir=checkpoint_dir,
         keep_checkpoint=True,
         verbose=verbose,
     )
     summary = {"suite": suite, "tag": tag, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
-               "callback_kwargs": callback_kwargs,
+               "reward_type": cfg.get("reward_type", "env"), "callback_kwargs": callback_kwargs,
                **run.summary(), "elapsed_seconds": time.time() - start,
                "command": "python " + " ".join(shlex.quote(a) for a in sys.argv)}
     with open(json_path, "w") as f:

@@ -208,7 +208,9 @@ class GoalGANCallback(BaseCallback):
         if self._pending_state is not None:
             self._apply_state(self._pending_state)
             self._pending_state = None
-        self.training_env.env_method("set_reward_type", "l2" if self.method == "uniform_l2" else "env")
+        if self.method == "uniform_l2":
+            # The baseline's reward; other methods keep the reward the wrappers were built with.
+            self.training_env.env_method("set_reward_type", "l2")
 
     def _on_training_start(self) -> None:
         # The outer-iteration clock runs on across learn() calls (chunked training, reset_num_timesteps=False);

@@ -48,8 +48,13 @@ def make_curriculum_env(
     env_kwargs: dict[str, Any] | None = None,
     adapter_kwargs: dict[str, Any] | None = None,
     terminate_on_success: bool = True,
+    reward_type: str = "env",
 ) -> VecEnv:
-    """``n_envs`` copies of ``env_id``, each wrapped in :class:`GoalCurriculumWrapper` (inside SB3's Monitor)."""
+    """``n_envs`` copies of ``env_id``, each wrapped in :class:`GoalCurriculumWrapper` (inside SB3's Monitor).
+
+    :param reward_type: the wrappers' reward (see :class:`GoalCurriculumWrapper`; the ``uniform_l2`` method
+        replaces it with its own)
+    """
     import gymnasium_robotics  # noqa: F401  (registers the maze / Fetch ids)
 
     import sb3_goalgan.envs  # noqa: F401  (registers the point-mass ids)
@@ -61,7 +66,8 @@ def make_curriculum_env(
         seed=seed,
         env_kwargs={**default_env_kwargs(env_id), **(env_kwargs or {})},
         wrapper_class=GoalCurriculumWrapper,
-        wrapper_kwargs={"adapter_kwargs": adapter_kwargs or {}, "terminate_on_success": terminate_on_success},
+        wrapper_kwargs={"adapter_kwargs": adapter_kwargs or {}, "terminate_on_success": terminate_on_success,
+                        "reward_type": reward_type},
     )
 
 
@@ -148,6 +154,7 @@ def run_curriculum(
     learner_kwargs: dict[str, Any] | None = None,
     env_kwargs: dict[str, Any] | None = None,
     adapter_kwargs: dict[str, Any] | None = None,
+    reward_type: str = "env",
     csv_path: str | None = None,
     checkpoint_dir: str | None = None,
     keep_checkpoint: bool = False,
@@ -156,6 +163,8 @@ def run_curriculum(
 ) -> CurriculumRun:
     """Train ``learner`` with curriculum ``method`` on ``env_id`` and measure coverage every ``eval_every`` env steps.
 
+    :param reward_type: the training envs' reward, ``"env"`` or ``"negative_sparse"`` (-1 / 0, for SAC + HER with
+        termination on success: see :class:`GoalCurriculumWrapper`)
     :param csv_path: this CSV (``method,env,seed,env_steps,coverage``) is rewritten with every row so far after
         each evaluation
     :param checkpoint_dir: if set, the run is saved there after each evaluation (learner, replay buffer,
@@ -168,7 +177,7 @@ def run_curriculum(
     """
     th.manual_seed(seed)
     checkpoint = TrainingCheckpoint(checkpoint_dir) if checkpoint_dir else None
-    env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs)
+    env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs, reward_type=reward_type)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
     model = make_learner(learner, env, seed, **(learner_kwargs or {}))

@@ -10,7 +10,7 @@ import numpy as np
 from sb3_goalgan.goals import make_adapter
 from sb3_goalgan.goals.base import GoalAdapter
 
-REWARD_TYPES = ("env", "l2")
+REWARD_TYPES = ("env", "negative_sparse", "l2")
 
 
 class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -26,8 +26,14 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     :param env: a goal-conditioned env (Dict observation with ``achieved_goal`` / ``desired_goal``)
     :param adapter: how to set goals on this env; detected from the env when None
-    :param reward_type: ``"env"`` keeps the env's own (sparse) reward; ``"l2"`` replaces it with
-        ``-||achieved - desired||`` every step (the paper's "uniform + L2" baseline)
+    :param reward_type: ``"env"`` keeps the env's own (sparse) reward; ``"negative_sparse"`` gives -1 every step
+        until within epsilon of the goal and 0 there (the HER convention, Andrychowicz et al. 2017); ``"l2"``
+        replaces it with ``-||achieved - desired||`` every step (the paper's "uniform + L2" baseline).
+        ``negative_sparse`` matters for off-policy learners with ``HerReplayBuffer`` and
+        ``terminate_on_success``: a relabelled transition keeps its stored ``done = False``, so it bootstraps past
+        the relabelled goal. With -1 / 0 the value at a goal is 0 whether the episode ends there or the agent stays;
+        with a 0 / 1 reward (the mazes') it is 1 where the real episode ends but up to 1 / (1 - gamma) for the
+        relabelled one that stays, two targets for the same (state, goal).
     :param terminate_on_success: end the episode once the goal is reached (``continuing_task=False`` style)
     :param adapter_kwargs: passed to :func:`~sb3_goalgan.goals.make_adapter` (e.g. a fixed start)
     """
@@ -102,7 +108,7 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(action)
         assert self._goal is not None, "call reset() before step()"
         self._reached = self._reached or bool(self.adapter.success(obs["achieved_goal"], self._goal))
-        if self.reward_type == "l2":
+        if self.reward_type != "env":
             reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
         reward = float(reward)  # some robotics envs return numpy scalars; gymnasium's API wants a float
         if self.terminate_on_success and self._reached:
@@ -117,4 +123,6 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Vectorised like the env's own, so ``HerReplayBuffer`` relabels with the same reward."""
         if self.reward_type == "l2":
             return -np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
+        if self.reward_type == "negative_sparse":
+            return self.adapter.success(achieved_goal, desired_goal).astype(np.float32) - 1.0
         return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)

@@ -54,6 +54,31 @@ def test_wrapper_records_failures_and_l2_reward():
     assert not env.pop_episode_records()["success"].any()
 
 
+def test_negative_sparse_reward_is_minus_one_until_the_goal_and_survives_the_callback():
+    from stable_baselines3 import SAC, HerReplayBuffer
+
+    from sb3_goalgan.goalgan.experiment import make_curriculum_env
+
+    env = GoalCurriculumWrapper(gym.make(PM2), reward_type="negative_sparse")
+    env.set_goals(np.array([[0.0, 4.0]], dtype=np.float32))
+    env.reset(seed=1)
+    _, reward, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert reward == -1.0
+    eps = env.adapter.distance_threshold
+    rewards = env.compute_reward(np.zeros((3, 2)), np.array([[0.0, 0.9 * eps], [0.0, 1.1 * eps], [3.0, 4.0]]), {})
+    np.testing.assert_array_equal(rewards, [0.0, -1.0, -1.0])
+    # The callback leaves the wrappers' reward alone (it only imposes uniform_l2's), so HER relabels with -1 / 0.
+    venv = make_curriculum_env(PM2, n_envs=2, seed=0, reward_type="negative_sparse")
+    model = SAC("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, learning_starts=300, batch_size=64,
+                policy_kwargs=dict(net_arch=[32, 32]), seed=0)
+    cb = GoalGANCallback(n_goals=20, steps_per_iteration=200, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
+                         init_episodes=1, seed=0)
+    model.learn(700, callback=cb)
+    assert venv.get_attr("reward_type") == ["negative_sparse"] * 2
+    rewards = model.replay_buffer.sample(256).rewards
+    assert set(np.unique(rewards.numpy())) <= {-1.0, 0.0} and (rewards == 0).any()
+
+
 def test_wrapper_passes_env_checkers_and_rejects_bad_input():
     env = GoalCurriculumWrapper(gym.make(PM2))
     env.set_goals(np.array([[0.5, 0.5]], dtype=np.float32))
