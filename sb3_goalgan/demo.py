@@ -63,6 +63,9 @@ def main(argv: list[str] | None = None) -> None:
         callback_kwargs=dict(n_goals=20, steps_per_iteration=5_000, label_source="episodes", n_rollouts=0,
                              gan_kwargs=dict(c=1.0)),
         adapter_kwargs={"start_cell": "first_free"} if "Maze" in args.env else None,
+        # -1 / 0 instead of the maze's 0 / 1: with episodes ending on success, HER's relabelled transitions
+        # (done = False past their goal) agree with the real ones only then (see GoalCurriculumWrapper).
+        reward_type="negative_sparse" if args.learner.endswith("_her") else "env",
         csv_path=csv_path,
         on_eval=picture,
         verbose=1,

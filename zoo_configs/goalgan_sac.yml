@@ -3,7 +3,10 @@
 #
 #   python -m sb3_goalgan.zoo train --algo sac --env PointMaze_UMaze-v3 -conf zoo_configs/goalgan_sac.yml
 #
-# Settings: the umaze_sac suite of benchmarks/goalgan_coverage.py (labels from the training episodes only).
+# Settings: the umaze_sac_neg suite of benchmarks/goalgan_coverage.py, but with labels from the training episodes
+# only (the suite tops them up with one rollout per goal). reward_type negative_sparse (-1 / 0, HER's convention):
+# episodes end on success, and HER's relabelled transitions keep done = False past their goal; with the mazes'
+# 0 / 1 reward the two disagree on a goal's value and U-maze coverage stalled at 0.7-0.83 (benchmarks/results/goalgan).
 
 sb3_goalgan/PointMass2D-v0: &pointmass
   n_timesteps: !!float 1e5
@@ -11,6 +14,7 @@ sb3_goalgan/PointMass2D-v0: &pointmass
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   env_wrapper:
     - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        reward_type: negative_sparse
         adapter_kwargs: &pointmass_adapter {}
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(n_sampled_goal=4, goal_selection_strategy='future')"
@@ -48,6 +52,7 @@ PointMaze_UMaze-v3: &maze
   monitor_kwargs: "dict(info_keywords=('success',))"
   env_wrapper:
     - sb3_goalgan.goalgan.GoalCurriculumWrapper:
+        reward_type: negative_sparse
         adapter_kwargs: &maze_adapter
           start_cell: first_free
   replay_buffer_class: HerReplayBuffer
