@@ -33,7 +33,8 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ``terminate_on_success``: a relabelled transition keeps its stored ``done = False``, so it bootstraps past
         the relabelled goal. With -1 / 0 the value at a goal is 0 whether the episode ends there or the agent stays;
         with a 0 / 1 reward (the mazes') it is 1 where the real episode ends but up to 1 / (1 - gamma) for the
-        relabelled one that stays, two targets for the same (state, goal).
+        relabelled one that stays, two targets for the same (state, goal). (The other cure, recomputing the
+        relabelled done flags, is :class:`~sb3_goalgan.goalgail.DemoHerReplayBuffer`'s ``relabel_done="success"``.)
     :param terminate_on_success: end the episode once the goal is reached (``continuing_task=False`` style)
     :param adapter_kwargs: passed to :func:`~sb3_goalgan.goals.make_adapter` (e.g. a fixed start)
     """
