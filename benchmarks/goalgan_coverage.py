@@ -85,10 +85,8 @@ SUITES: dict[str, dict[str, Any]] = {
                              goal_noise_std=0.15),
     ),
 }
-# SAC + HER with the HER paper's -1 / 0 reward instead of the maze's 0 / 1. Episodes end on success, but
-# HerReplayBuffer's relabelled transitions keep their stored done = False and bootstrap past the relabelled goal:
-# with 0 / 1 that gives a goal state two value targets (1 where a real episode ends, up to 1 / (1 - gamma) where
-# a relabelled one goes on), with -1 / 0 both are 0.
+# SAC + HER with the HER paper's -1 / 0 reward instead of the maze's 0 / 1: why it matters with episodes that end
+# on success is in GoalCurriculumWrapper's docstring (HerReplayBuffer's stored dones).
 SUITES["umaze_sac_neg"] = {**SUITES["umaze_sac"], "reward_type": "negative_sparse"}
 
 # The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
@@ -136,6 +134,7 @@ def run_job(
     if os.path.exists(csv_path) and not has_checkpoint:
         os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
+    reward_type = cfg.get("reward_type", "env")
     if method == "oracle" and not callback_kwargs["n_rollouts"]:
         callback_kwargs.update(ORACLE_OVERRIDES)
     print(f"run {name}", flush=True)
@@ -150,14 +149,14 @@ def run_job(
         callback_kwargs=callback_kwargs,
         learner_kwargs=cfg.get("learner_kwargs"),
         adapter_kwargs=cfg.get("adapter_kwargs"),
-        reward_type=cfg.get("reward_type", "env"),
+        reward_type=reward_type,
         csv_path=csv_path,
         checkpoint_dir=checkpoint_dir,
         keep_checkpoint=True,
         verbose=verbose,
     )
     summary = {"suite": suite, "tag": tag, "env": env_id, "method": method, "seed": seed, "learner": cfg["learner"],
-               "reward_type": cfg.get("reward_type", "env"), "callback_kwargs": callback_kwargs,
+               "reward_type": reward_type, "callback_kwargs": callback_kwargs,
                **run.summary(), "elapsed_seconds": time.time() - start,
                "command": "python " + " ".join(shlex.quote(a) for a in sys.argv)}
     with open(json_path, "w") as f:

@@ -4,9 +4,9 @@
 #   python -m sb3_goalgan.zoo train --algo sac --env PointMaze_UMaze-v3 -conf zoo_configs/goalgan_sac.yml
 #
 # Settings: the umaze_sac_neg suite of benchmarks/goalgan_coverage.py, but with labels from the training episodes
-# only (the suite tops them up with one rollout per goal). reward_type negative_sparse (-1 / 0, HER's convention):
-# episodes end on success, and HER's relabelled transitions keep done = False past their goal; with the mazes'
-# 0 / 1 reward the two disagree on a goal's value and U-maze coverage stalled at 0.7-0.83 (benchmarks/results/goalgan).
+# only (the suite tops them up with one rollout per goal). reward_type negative_sparse (-1 / 0): why HER needs it
+# with episodes that end on success is in GoalCurriculumWrapper's docstring; with the mazes' 0 / 1 reward U-maze
+# coverage stalled at 0.7-0.83 (benchmarks/results/goalgan/README.md).
 
 sb3_goalgan/PointMass2D-v0: &pointmass
   n_timesteps: !!float 1e5
