@@ -120,6 +120,23 @@ MALFORMED = {
     "episode_lengths empty": ("episode_lengths", np.array([], dtype=np.int64)),
     "success wrong shape": ("success", np.array([True])),
     "success non-binary": ("success", np.array([0.5, 1.0])),
+    "observation object dtype": ("observation", lambda a: a.astype(object)),
+    "observation zero width": ("observation", lambda a: a[:, :0]),
+    "observation ragged list": ("observation", lambda a: [list(row) for row in a[:-1]] + [[0.0]]),
+    "achieved_goal beyond float32": ("achieved_goal", lambda a: np.where(a > 0, 1e300, a.astype(np.float64))),
+    "desired_goal complex": ("desired_goal", lambda a: a.astype(np.complex64)),
+    "desired_goal strings": ("desired_goal", lambda a: a.astype(str)),
+    "actions inf": ("actions", lambda a: np.where(a > 0, -np.inf, a)),
+    "actions object dtype": ("actions", lambda a: a.astype(object)),
+    "actions bool": ("actions", lambda a: a > 0),
+    "episode_lengths negative": ("episode_lengths", np.array([4, -1], dtype=np.int64)),
+    "episode_lengths bool": ("episode_lengths", np.array([True, True])),
+    "episode_lengths timedelta": ("episode_lengths", np.array([3, 2], dtype="m8[s]")),
+    "episode_lengths object": ("episode_lengths", np.array([3, 2], dtype=object)),
+    "episode_lengths huge": ("episode_lengths", np.array([2**62, 2**62, 2**62], dtype=np.uint64)),
+    "success strings": ("success", np.array(["yes", "no"])),
+    "success NaN": ("success", np.array([np.nan, 1.0])),
+    "success timedelta": ("success", np.array([0, 1], dtype="m8[s]")),
 }
 
 
