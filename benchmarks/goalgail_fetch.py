@@ -58,7 +58,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.checkpoint import TrainingCheckpoint, atomic_write_json, atomic_write_text
 from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
 from sb3_goalgan.demos.record import record_demonstrations
@@ -196,11 +196,10 @@ def evaluate_with_train_stats(model: DDPG, eval_env: VecEnv, n_episodes: int) ->
 
 
 def write_curve(csv_path: str, method: str, seed: int, history: list[tuple[int, float]], env_id: str = ENV_ID) -> None:
-    """The job's CSV, rewritten whole from its history (so a resumed job never repeats or loses a row)."""
-    with open(csv_path, "w") as f:
-        f.write("method,env,seed,env_steps,success_rate\n")
-        for steps, rate in history:
-            f.write(f"{method},{env_id},{seed},{steps},{rate:.4f}\n")
+    """The job's CSV, rewritten whole from its history (so a resumed job never repeats or loses a row), atomically
+    (a kill mid-write leaves the previous file)."""
+    rows = "".join(f"{method},{env_id},{seed},{steps},{rate:.4f}\n" for steps, rate in history)
+    atomic_write_text(csv_path, "method,env,seed,env_steps,success_rate\n" + rows)
 
 
 class SuccessEvalCallback(BaseCallback):
@@ -310,8 +309,7 @@ def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -
         threads=th.get_num_threads(), host=platform.node(), python=platform.python_version(),
         command="python " + " ".join(shlex.quote(a) for a in sys.argv),
     )
-    with open(json_path, "w") as f:
-        json.dump(summary, f, indent=2)
+    atomic_write_json(json_path, summary, indent=2)
     if checkpoint is not None:
         checkpoint.remove()
     print(json.dumps({k: v for k, v in summary.items() if k not in ("curve", "learner")}), flush=True)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint, atomic_write_json, read_json
 from sb3_goalgan.goalgan.callback import METHODS
 from sb3_goalgan.goalgan.experiment import run_curriculum
 
@@ -124,13 +124,19 @@ def run_job(
     has_checkpoint = checkpoint_dir is not None and TrainingCheckpoint(checkpoint_dir).exists()
     budget = steps or cfg["total_env_steps"]
     if os.path.exists(json_path):
-        with open(json_path) as f:
-            done_steps = json.load(f)["env_steps"]
+        try:
+            done_steps = read_json(json_path)["env_steps"]
+        except (CheckpointError, KeyError, TypeError) as exc:
+            # Written atomically, so only a damaged disk or a hand edit gets here: the job reruns (or resumes).
+            print(f"warning: {name}: its summary is unreadable ({exc!r}); running the job again", file=sys.stderr)
+            os.remove(json_path)
+            done_steps = None
         # A finished job keeps its last checkpoint, so a larger --steps extends it instead of starting over.
-        if not (budget > done_steps and has_checkpoint):
+        if done_steps is not None and not (budget > done_steps and has_checkpoint):
             print(f"skip {name} (done at {done_steps} env steps)")
             return
-        print(f"extend {name} from {done_steps} to {budget} env steps")
+        if done_steps is not None:
+            print(f"extend {name} from {done_steps} to {budget} env steps")
     if os.path.exists(csv_path) and not has_checkpoint:
         os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}
@@ -159,8 +165,7 @@ def run_job(
                "reward_type": reward_type, "callback_kwargs": callback_kwargs,
                **run.summary(), "elapsed_seconds": time.time() - start,
                "command": "python " + " ".join(shlex.quote(a) for a in sys.argv)}
-    with open(json_path, "w") as f:
-        json.dump(summary, f, indent=2)
+    atomic_write_json(json_path, summary, indent=2)
     print(json.dumps(summary), flush=True)
 
 

@@ -1,4 +1,15 @@
-"""A long training job saved between chunks, so that it can stop (a session's end) and resume where it stopped.
+"""All-or-nothing training checkpoints, and atomic results files, for long jobs that may be killed at any moment.
+
+A job's checkpoint folder holds numbered snapshots ``ckpt-000001``, ``ckpt-000002``, ... Each is written into a
+private staging folder, every file flushed to disk (``fsync``), then a ``manifest.json`` with each file's size and
+SHA-256 and the step counts, and only then renamed into place (``os.rename`` of a folder is atomic on POSIX). A kill
+therefore leaves either the old snapshots or the old ones plus a complete new one, never a half-written one in
+their place; the previous snapshot is kept until the next one is complete. At load, the newest snapshot whose
+manifest matches its files (and whose loaded parts agree with the manifest's counts) is used; a damaged one is
+reported, naming the file and what is wrong, and the previous one is tried.
+
+Results files (CSV, JSON) that a job rewrites are written the same way (:func:`atomic_write_text`): a reader sees
+the old file or the new one.
 
 Used by the benchmark runners (``benchmarks/goalgail_fetch.py``, ``benchmarks/goalgan_coverage.py`` through
 :func:`sb3_goalgan.goalgan.experiment.run_curriculum`), whose 200k-1M env-step jobs outlast one session.
@@ -6,10 +17,13 @@ Used by the benchmark runners (``benchmarks/goalgail_fetch.py``, ``benchmarks/go
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import random
+import re
 import shutil
+import warnings
 from typing import Any
 
 import numpy as np
@@ -18,10 +32,85 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+MANIFEST = "manifest.json"
+FORMAT = 1
+_SNAPSHOT = re.compile(r"^ckpt-(\d{6,})$")
 
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be restored: the message names the folder, the file and what is wrong."""
+
+
+# -- atomic files ---------------------------------------------------------------------------------------------------
+def _fsync_dir(path: str) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` so that a kill at any moment leaves the old file or the new one, whole."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+    with open(tmp, "w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(folder)
+
+
+def atomic_write_json(path: str, obj: Any, **dump_kwargs: Any) -> None:
+    """:func:`atomic_write_text` of ``json.dumps(obj)``."""
+    atomic_write_text(path, json.dumps(obj, **dump_kwargs))
+
+
+def read_json(path: str) -> Any:
+    """The JSON in ``path``; a truncated or garbled file raises :class:`CheckpointError` naming it."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def _digest(path: str) -> tuple[int, str]:
+    """Size and SHA-256 of ``path``, after flushing it to disk (``fsync`` works on a read-only descriptor)."""
+    sha = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            sha.update(block)
+        os.fsync(f.fileno())
+        size = f.tell()
+    return size, sha.hexdigest()
+
+
+def _to_json(value: Any) -> Any:
+    """numpy scalars and arrays in a job's ``meta`` (e.g. an RNG state, a coverage map) as JSON values."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"checkpoint meta: {type(value).__name__} is not JSON-serialisable")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+# -- checkpoints ----------------------------------------------------------------------------------------------------
 class TrainingCheckpoint:
     """Model, replay buffer, VecNormalize statistics, a curriculum callback, RNG states and the job's own progress
-    (``meta``, JSON), in one folder.
+    (``meta``, JSON), saved as one all-or-nothing snapshot (see the module docstring).
 
     Save only at a chunk boundary, when ``learn`` has returned (an on-policy update or an off-policy train step is
     complete). The envs are not saved: a resumed job starts fresh episodes on freshly created envs, so it is not
@@ -32,60 +121,188 @@ class TrainingCheckpoint:
     ``seed + 1_000_003 * resumed``, where ``meta["resumed"]`` counts the loads (kept here).
 
     :param folder: the job's checkpoint folder (created on save)
+    :param keep: complete snapshots kept (>= 1); with the default 2 the previous one survives until the next one
+        is complete, so that a snapshot damaged later (a disk error, a partial copy) still has a fallback
     """
 
-    def __init__(self, folder: str) -> None:
+    def __init__(self, folder: str, keep: int = 2) -> None:
+        if keep < 1:
+            raise ValueError(f"keep must be >= 1, got {keep}")
         self.folder = folder
-        self.meta_path = os.path.join(folder, "meta.json")
+        self.keep = keep
+        self._verified: tuple[str, dict[str, Any]] | None = None
 
-    def _path(self, name: str) -> str:
-        return os.path.join(self.folder, name)
+    # -- listing and verifying -------------------------------------------------------------------------------------
+    def _snapshots(self) -> list[tuple[int, str]]:
+        """``(number, path)`` of every snapshot folder, newest first."""
+        if not os.path.isdir(self.folder):
+            return []
+        found = [(int(m.group(1)), os.path.join(self.folder, name))
+                 for name in os.listdir(self.folder) if (m := _SNAPSHOT.match(name))]
+        return sorted(found, reverse=True)
+
+    @staticmethod
+    def verify(path: str) -> dict[str, Any]:
+        """The manifest of snapshot ``path`` after checking that every file it lists is there, whole and unaltered;
+        raises :class:`CheckpointError` saying which file is wrong and how."""
+        manifest_path = os.path.join(path, MANIFEST)
+        if not os.path.exists(manifest_path):
+            raise CheckpointError(f"{path}: no {MANIFEST} (an incomplete snapshot)")
+        manifest = read_json(manifest_path)
+        if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or not isinstance(
+                manifest.get("files"), dict):
+            raise CheckpointError(f"{manifest_path}: not a format-{FORMAT} checkpoint manifest")
+        for name, expected in manifest["files"].items():
+            file_path = os.path.join(path, name)
+            if not os.path.exists(file_path):
+                raise CheckpointError(f"{file_path}: missing (listed in {MANIFEST})")
+            size, sha = _digest(file_path)
+            if size != expected["size"]:
+                raise CheckpointError(f"{file_path}: {size} bytes, the manifest says {expected['size']} (truncated?)")
+            if sha != expected["sha256"]:
+                raise CheckpointError(f"{file_path}: content differs from the manifest's SHA-256 (altered)")
+        return manifest
+
+    def latest(self) -> str | None:
+        """The newest complete, verified snapshot (``None`` if there is none); damaged ones are reported."""
+        if self._verified is not None and os.path.isdir(self._verified[0]):
+            return self._verified[0]
+        self._verified = None
+        for _, path in self._snapshots():
+            try:
+                self._verified = (path, self.verify(path))
+                return path
+            except CheckpointError as exc:
+                warnings.warn(f"skipping a damaged checkpoint: {exc}", stacklevel=2)
+        if os.path.exists(os.path.join(self.folder, "meta.json")):
+            warnings.warn(f"{self.folder}: a checkpoint of the old format (no manifest) is ignored", stacklevel=2)
+        return None
 
     def exists(self) -> bool:
-        return os.path.exists(self.meta_path)
+        """Whether a complete snapshot can be resumed from."""
+        return self.latest() is not None
 
     def read_meta(self) -> dict[str, Any]:
-        with open(self.meta_path) as f:
-            return json.load(f)
+        """The job's progress record of the newest complete snapshot."""
+        if self.latest() is None:
+            raise CheckpointError(f"{self.folder}: no complete checkpoint")
+        assert self._verified is not None
+        return dict(self._verified[1]["meta"])
+
+    # -- saving -----------------------------------------------------------------------------------------------------
+    def _collect_garbage(self) -> None:
+        """Drop snapshots older than the ``keep`` newest, and staging folders of writers that are gone."""
+        for _, path in self._snapshots()[self.keep:]:
+            self._remove_tree(path)
+        for name in os.listdir(self.folder):
+            match = re.match(r"^\.staging-(\d+)-", name)
+            if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
+                shutil.rmtree(os.path.join(self.folder, name), ignore_errors=True)
+
+    @staticmethod
+    def _remove_tree(path: str) -> None:
+        # Renamed away first, so that a kill during the removal never leaves a half-deleted snapshot under its name.
+        trash = os.path.join(os.path.dirname(path), f".trash-{os.getpid()}-{os.path.basename(path)}")
+        os.rename(path, trash)
+        shutil.rmtree(trash, ignore_errors=True)
 
     def save(self, model: BaseAlgorithm, meta: dict[str, Any], venv: VecEnv | None = None,
-             callback: Any = None) -> None:
-        """Save everything; ``callback`` is anything with ``save(path)`` (e.g. a ``GoalGANCallback``)."""
+             callback: Any = None) -> str:
+        """Save everything as a new snapshot and return its path; ``callback`` is anything with ``save(path)``
+        (e.g. a ``GoalGANCallback``). ``meta`` must be JSON-serialisable."""
         os.makedirs(self.folder, exist_ok=True)
-        model.save(self._path("model.zip"))
-        if isinstance(model, OffPolicyAlgorithm):
-            model.save_replay_buffer(self._path("replay_buffer.pkl"))
+        snapshots = self._snapshots()
+        number = (snapshots[0][0] if snapshots else 0) + 1
+        staging = os.path.join(self.folder, f".staging-{os.getpid()}-{number:06d}")
+        shutil.rmtree(staging, ignore_errors=True)
+        os.makedirs(staging)
+        model.save(os.path.join(staging, "model.zip"))
+        counts: dict[str, Any] = {"num_timesteps": int(model.num_timesteps)}
+        if isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
+            model.save_replay_buffer(os.path.join(staging, "replay_buffer.pkl"))
+            counts.update(replay_buffer_pos=int(model.replay_buffer.pos), replay_buffer_full=bool(
+                model.replay_buffer.full))
         if isinstance(venv, VecNormalize):
-            venv.save(self._path("vecnormalize.pkl"))
+            venv.save(os.path.join(staging, "vecnormalize.pkl"))
         if callback is not None:
-            callback.save(self._path("callback.pt"))
+            callback.save(os.path.join(staging, "callback.pt"))
         th.save(dict(torch=th.get_rng_state(), numpy=np.random.get_state(), python=random.getstate()),
-                self._path("rng.pt"))
-        tmp = self.meta_path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(meta, f)
-        os.replace(tmp, self.meta_path)  # meta last: a checkpoint without meta.json is incomplete, never loaded
+                os.path.join(staging, "rng.pt"))
+        files = {}
+        for name in sorted(os.listdir(staging)):
+            size, sha = _digest(os.path.join(staging, name))
+            files[name] = {"size": size, "sha256": sha}
+        manifest = {"format": FORMAT, "number": number, "files": files, "counts": counts, "meta": meta}
+        with open(os.path.join(staging, MANIFEST), "w") as f:
+            json.dump(manifest, f, default=_to_json)
+            f.flush()
+            os.fsync(f.fileno())
+        _fsync_dir(staging)
+        final = os.path.join(self.folder, f"ckpt-{number:06d}")
+        os.rename(staging, final)  # the commit point
+        _fsync_dir(self.folder)
+        self._verified = (final, manifest)
+        self._collect_garbage()
+        return final
+
+    # -- loading ----------------------------------------------------------------------------------------------------
+    def _load_snapshot(self, path: str, manifest: dict[str, Any], model_class: type[BaseAlgorithm], venv: VecEnv,
+                       callback: Any, load_kwargs: dict[str, Any]) -> tuple[Any, VecEnv]:
+        files = manifest["files"]
+
+        def need(name: str) -> str:
+            if name not in files:
+                raise CheckpointError(f"{path}: no {name}, which this job needs")
+            return os.path.join(path, name)
+
+        if isinstance(venv, VecNormalize):
+            venv = VecNormalize.load(need("vecnormalize.pkl"), venv.venv)
+        model = model_class.load(need("model.zip"), env=venv, **{"device": "cpu", **load_kwargs})
+        counts = manifest["counts"]
+        if int(model.num_timesteps) != counts["num_timesteps"]:
+            raise CheckpointError(f"{path}/model.zip: {model.num_timesteps} env steps, the manifest says "
+                                  f"{counts['num_timesteps']}")
+        if isinstance(model, OffPolicyAlgorithm):
+            model.load_replay_buffer(need("replay_buffer.pkl"))
+            buffer = model.replay_buffer
+            if (int(buffer.pos), bool(buffer.full)) != (counts.get("replay_buffer_pos"),
+                                                         counts.get("replay_buffer_full")):
+                raise CheckpointError(f"{path}/replay_buffer.pkl: position {buffer.pos} (full={buffer.full}), the "
+                                      f"manifest says {counts.get('replay_buffer_pos')} "
+                                      f"(full={counts.get('replay_buffer_full')})")
+        if callback is not None:
+            callback.load(need("callback.pt"))
+        return model, venv
 
     def load(self, model_class: type[BaseAlgorithm], venv: VecEnv, callback: Any = None,
              **load_kwargs: Any) -> tuple[Any, VecEnv, dict[str, Any]]:
-        """The saved model on ``venv`` (re-wrapped in the saved VecNormalize if ``venv`` is one), the callback's
-        state loaded into ``callback``, the RNG states restored; returns ``(model, venv, meta)`` with
-        ``meta["resumed"]`` incremented."""
-        if isinstance(venv, VecNormalize):
-            venv = VecNormalize.load(self._path("vecnormalize.pkl"), venv.venv)
-        model = model_class.load(self._path("model.zip"), env=venv, **{"device": "cpu", **load_kwargs})
-        if isinstance(model, OffPolicyAlgorithm):
-            model.load_replay_buffer(self._path("replay_buffer.pkl"))
-        if callback is not None:
-            callback.load(self._path("callback.pt"))
-        rng = th.load(self._path("rng.pt"), weights_only=False)
-        th.set_rng_state(rng["torch"])
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
-        meta = self.read_meta()
-        meta["resumed"] = meta.get("resumed", 0) + 1
-        venv.seed((model.seed or 0) + 1_000_003 * meta["resumed"])
-        return model, venv, meta
+        """The newest complete snapshot's model on ``venv`` (re-wrapped in the saved VecNormalize if ``venv`` is
+        one), the callback's state loaded into ``callback``, the RNG states restored; returns
+        ``(model, venv, meta)`` with ``meta["resumed"]`` incremented. A snapshot that fails to load is reported
+        and the previous one tried; :class:`CheckpointError` if none loads."""
+        errors = []
+        for _, path in self._snapshots():
+            try:
+                cached = self._verified is not None and self._verified[0] == path
+                manifest = self._verified[1] if cached else self.verify(path)  # type: ignore[index]
+                model, loaded_venv = self._load_snapshot(path, manifest, model_class, venv, callback, load_kwargs)
+            except (CheckpointError, OSError, EOFError, ValueError, RuntimeError) as exc:
+                errors.append(str(exc))
+                warnings.warn(f"skipping a checkpoint that does not load: {exc}", stacklevel=2)
+                continue
+            rng = th.load(os.path.join(path, "rng.pt"), weights_only=False)
+            th.set_rng_state(rng["torch"])
+            np.random.set_state(rng["numpy"])
+            random.setstate(rng["python"])
+            self._verified = (path, manifest)
+            meta = dict(manifest["meta"])
+            meta["resumed"] = meta.get("resumed", 0) + 1
+            loaded_venv.seed((model.seed or 0) + 1_000_003 * meta["resumed"])
+            return model, loaded_venv, meta
+        raise CheckpointError(f"{self.folder}: no checkpoint loads" + "".join(f"\n  {e}" for e in errors))
 
     def remove(self) -> None:
-        shutil.rmtree(self.folder, ignore_errors=True)
+        """Delete the whole checkpoint folder (renamed away first: a kill midway leaves no half folder)."""
+        self._verified = None
+        if os.path.isdir(self.folder):
+            self._remove_tree(self.folder)

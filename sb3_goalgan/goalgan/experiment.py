@@ -8,6 +8,7 @@ paper's curves do.
 from __future__ import annotations
 
 import csv
+import io
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,7 +21,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.checkpoint import TrainingCheckpoint, atomic_write_text
 from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals import make_adapter
@@ -191,6 +192,9 @@ def run_curriculum(
         rng.bit_generator.state = meta["eval_rng"]
         run.rows, run.wall_seconds, run.eval_seconds = meta["rows"], meta["wall_seconds"], meta["eval_seconds"]
         run.resumed = meta["resumed"]
+        if meta.get("last_coverage") is not None:
+            run.last_coverage = CoverageResult(**{k: np.asarray(v) if k in ("per_goal", "goals") else v
+                                                  for k, v in meta["last_coverage"].items()})
         if verbose:
             print(f"[{method}/{learner}/{env_id}/seed {seed}] resumed at {model.num_timesteps} learner env steps")
     eval_adapter = make_adapter(eval_env, **(adapter_kwargs or {}))
@@ -206,11 +210,13 @@ def run_curriculum(
         row = {"method": method, "env": env_id, "seed": seed, "env_steps": env_steps, "coverage": result.coverage}
         run.rows.append(row)
         if csv_path:
-            # Rewritten whole, so a resumed run never repeats a row measured after its last checkpoint.
-            with open(csv_path, "w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=RESULT_FIELDS)
-                writer.writeheader()
-                writer.writerows(run.rows)
+            # Rewritten whole (and atomically), so a resumed run never repeats a row measured after its last
+            # checkpoint and a kill mid-write never leaves a torn file.
+            text = io.StringIO()
+            writer = csv.DictWriter(text, fieldnames=RESULT_FIELDS)
+            writer.writeheader()
+            writer.writerows(run.rows)
+            atomic_write_text(csv_path, text.getvalue())
         if verbose:
             print(f"[{method}/{learner}/{env_id}/seed {seed}] env steps {env_steps}: coverage {result.coverage:.3f}")
 
@@ -223,7 +229,9 @@ def run_curriculum(
         chunk = max(rollout, (eval_every // rollout) * rollout)
     total = run.rows[-1]["env_steps"]  # a checkpoint is saved right after an evaluation: where training stood
     next_eval = (total // eval_every + 1) * eval_every
+    trained = False
     while total < total_env_steps:
+        trained = True
         model.learn(chunk, callback=callback, reset_num_timesteps=False)
         total = callback.total_env_steps
         if total >= next_eval or total >= total_env_steps:
@@ -233,12 +241,26 @@ def run_curriculum(
                 on_eval(run, model, callback)
             next_eval = (total // eval_every + 1) * eval_every
             if checkpoint is not None and (keep_checkpoint or total < total_env_steps):
+                last = run.last_coverage
                 meta.update(rows=run.rows, wall_seconds=time.perf_counter() - start, eval_seconds=run.eval_seconds,
-                            eval_rng=rng.bit_generator.state)
+                            eval_rng=rng.bit_generator.state,
+                            # What the summary needs if a rerun finds the job already at its budget (a kill after
+                            # the last save): the callback's own state is applied only when training starts.
+                            curriculum=dict(seconds=callback.curriculum_seconds,
+                                            env_steps=callback.curriculum_env_steps,
+                                            label_history=callback.label_history),
+                            last_coverage=None if last is None else dict(
+                                coverage=last.coverage, per_goal=last.per_goal.tolist(), goals=last.goals.tolist(),
+                                env_steps=last.env_steps, n_rollouts=last.n_rollouts))
                 checkpoint.save(model, meta, venv=env, callback=callback)
     run.wall_seconds = time.perf_counter() - start
-    run.curriculum_seconds = callback.curriculum_seconds
-    run.curriculum_env_steps = callback.curriculum_env_steps
+    if trained or "curriculum" not in meta:
+        run.curriculum_seconds = callback.curriculum_seconds
+        run.curriculum_env_steps = callback.curriculum_env_steps
+    else:
+        run.curriculum_seconds = meta["curriculum"]["seconds"]
+        run.curriculum_env_steps = meta["curriculum"]["env_steps"]
+        callback.label_history = list(meta["curriculum"]["label_history"])
     run.learner_env_steps = int(model.num_timesteps)
     run.model, run.callback = model, callback
     env.close()

@@ -33,8 +33,10 @@ def test_job_resumes_from_its_checkpoint_or_restarts(tmp_path, monkeypatch):
     monkeypatch.setattr(bench, "run_curriculum", fake_run_curriculum)
     name = bench.job_name("umaze_sac", "PointMaze_UMaze-v3", "goalgan", 0)
     csv_path, checkpoints = tmp_path / f"{name}.csv", tmp_path / "checkpoints"
-    (checkpoints / name).mkdir(parents=True)
-    (checkpoints / name / "meta.json").write_text("{}")
+    # A complete (empty) snapshot, as TrainingCheckpoint.save leaves it.
+    (checkpoints / name / "ckpt-000001").mkdir(parents=True)
+    (checkpoints / name / "ckpt-000001" / "manifest.json").write_text(
+        json.dumps(dict(format=1, number=1, files={}, counts={}, meta={})))
     csv_path.write_text("rows measured before the interruption\n")
 
     args = ("umaze_sac", "PointMaze_UMaze-v3", "goalgan", 0, 300_000, None, 0)
@@ -51,7 +53,7 @@ def test_job_resumes_from_its_checkpoint_or_restarts(tmp_path, monkeypatch):
     bench.run_job(*longer, checkpoints=str(checkpoints))  # a larger budget extends the finished job
     assert len(calls) == 2 and calls[-1]["total_env_steps"] == 400_000 and calls[-1]["csv_existed"]
 
-    (checkpoints / name / "meta.json").unlink()
+    (checkpoints / name / "ckpt-000001" / "manifest.json").unlink()
     bench.run_job(*longer, checkpoints=str(checkpoints))  # done, no checkpoint to extend: skipped
     assert len(calls) == 2
     (tmp_path / f"{name}.json").unlink()

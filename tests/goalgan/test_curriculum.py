@@ -1,3 +1,5 @@
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,6 +9,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_goalgan.envs  # noqa: F401
+from sb3_goalgan.checkpoint import TrainingCheckpoint
 from sb3_goalgan.goalgan import GoalCurriculumWrapper, GoalGANCallback
 from sb3_goalgan.goalgan.experiment import run_curriculum
 
@@ -306,7 +309,7 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     with pytest.raises(_Interrupt):
         run_curriculum(PM2, on_eval=stop_at_second_evaluation, **kwargs)
     saved_steps, saved_iteration = seen[0]
-    saved = th.load(ckpt / "callback.pt", weights_only=False)
+    saved = th.load(os.path.join(TrainingCheckpoint(str(ckpt)).latest(), "callback.pt"), weights_only=False)
     assert saved["iteration"] == saved_iteration == 0 and saved["last_iteration_step"] == 0
     assert sum(len(r["goal_id"]) for r in saved["episode_records"]) > 0  # finished, not yet labelled episodes
     assert len(csv_path.read_text().splitlines()) == 1 + 3  # header, 0, first and (unsaved) second evaluation
@@ -335,7 +338,7 @@ def test_finished_run_with_kept_checkpoint_extends(tmp_path):
         csv_path=str(csv_path), checkpoint_dir=str(ckpt), keep_checkpoint=True,
     )
     first = run_curriculum(PM2, total_env_steps=1_500, **kwargs)
-    assert (ckpt / "meta.json").exists()
+    assert TrainingCheckpoint(str(ckpt)).exists()
     ended_at = first.model.num_timesteps
 
     again = run_curriculum(PM2, total_env_steps=1_500, **kwargs)
