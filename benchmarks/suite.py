@@ -36,10 +36,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import ctypes
 import dataclasses
-import json
+import fcntl
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -50,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_goalgan.checkpoint import CheckpointError, atomic_write_json, read_json
 from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -226,39 +229,89 @@ def _paths(suite_dir: str, job: Job) -> dict[str, str]:
     return {"done": base + ".done.json", "run": base + ".run.json", "log": base + ".log"}
 
 
+def _read_record(path: str) -> dict[str, Any] | None:
+    """A job record (``.done.json`` / ``.run.json``), or ``None`` (reported) if it is damaged."""
+    try:
+        record = read_json(path)
+        if not isinstance(record, dict):
+            raise CheckpointError(f"{path}: not a JSON object")
+        return record
+    except (CheckpointError, OSError) as exc:
+        print(f"warning: damaged job record ({exc}); the job will run again", file=sys.stderr, flush=True)
+        return None
+
+
 def is_done(suite_dir: str, job: Job) -> bool:
-    return os.path.exists(_paths(suite_dir, job)["done"])
+    path = _paths(suite_dir, job)["done"]
+    if not os.path.exists(path):
+        return False
+    if _read_record(path) is None:
+        os.remove(path)
+        return False
+    return True
+
+
+#: Return code of a job that was not started because another live process holds its lock.
+BUSY = -1000
+
+
+def die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when its parent dies, so that killing the suite (even with SIGKILL) takes
+    its pool workers and their training processes down instead of leaving orphans that write into job folders."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os._exit(1)
 
 
 def run_job(job: Job, suite_dir: str) -> dict[str, Any]:
-    """Run one job in a fresh process; returns its record (also written as the done-marker when it succeeded)."""
+    """Run one job in a fresh process; returns its record (also written as the done-marker when it succeeded).
+
+    The job's lock file is held (``flock``) by this process and inherited by the training process, so it stays
+    held while either lives: a second runner (a rerun while an orphan still trains) skips the job instead of
+    deleting the folder it is writing.
+    """
     paths = _paths(suite_dir, job)
     os.makedirs(os.path.dirname(paths["done"]), exist_ok=True)
-    if os.path.exists(paths["run"]):  # an interrupted attempt: drop its partial run folder
-        with open(paths["run"]) as f:
-            stale = json.load(f).get("save_path")
-        if stale and os.path.isdir(stale):
-            shutil.rmtree(stale)
-        os.remove(paths["run"])
-    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", SB3_GOALGAN_RUN_INFO=paths["run"])
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (ROOT, env.get("PYTHONPATH")) if p)
-    cmd = job.command(suite_dir)
-    start = time.time()
-    with open(paths["log"], "w") as log:
-        log.write(" ".join(cmd) + "\n")
-        log.flush()
-        proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
-    end = time.time()
-    record: dict[str, Any] = {**dataclasses.asdict(job), "name": job.name, "command": cmd, "start": start,
-                              "end": end, "duration": end - start, "returncode": proc.returncode,
-                              "log": paths["log"], "host": os.uname().nodename}
-    if os.path.exists(paths["run"]):
-        with open(paths["run"]) as f:
-            record["run_dir"] = json.load(f)["save_path"]
-    if proc.returncode == 0 and "run_dir" in record:
-        with open(paths["done"], "w") as f:
-            json.dump(record, f, indent=2)
-    return record
+    record: dict[str, Any] = {**dataclasses.asdict(job), "name": job.name, "log": paths["log"],
+                              "host": os.uname().nodename}
+    lock = os.open(paths["done"][: -len(".done.json")] + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(lock)
+        now = time.time()
+        print(f"skip {job.name}: another live process holds its lock (still running?)", file=sys.stderr)
+        return {**record, "command": [], "start": now, "end": now, "duration": 0.0, "returncode": BUSY}
+    try:
+        if os.path.exists(paths["run"]):  # an interrupted attempt: drop its partial run folder
+            stale = (_read_record(paths["run"]) or {}).get("save_path")
+            if stale and os.path.isdir(stale):
+                shutil.rmtree(stale)
+            elif not stale:
+                print(f"warning: {job.name}: the interrupted attempt's run folder is unknown; it stays under "
+                      f"{job.log_folder(suite_dir)} (never aggregated)", file=sys.stderr)
+            os.remove(paths["run"])
+        env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", SB3_GOALGAN_RUN_INFO=paths["run"])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (ROOT, env.get("PYTHONPATH")) if p)
+        cmd = job.command(suite_dir)
+        start = time.time()
+        with open(paths["log"], "w") as log:
+            log.write(" ".join(cmd) + "\n")
+            log.flush()
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT, pass_fds=(lock,),
+                                  preexec_fn=die_with_parent)
+        end = time.time()
+        record.update(command=cmd, start=start, end=end, duration=end - start, returncode=proc.returncode)
+        run_info = _read_record(paths["run"]) if os.path.exists(paths["run"]) else None
+        if run_info is not None and "save_path" in run_info:
+            record["run_dir"] = run_info["save_path"]
+        if proc.returncode == 0 and "run_dir" in record:
+            atomic_write_json(paths["done"], record, indent=2)
+        return record
+    finally:
+        os.close(lock)
 
 
 def _fmt(t: float) -> str:
@@ -266,7 +319,8 @@ def _fmt(t: float) -> str:
 
 
 def _report(record: dict[str, Any], done: int, total: int) -> None:
-    status = "done" if record["returncode"] == 0 else f"FAILED (rc {record['returncode']}, see {record['log']})"
+    status = ("done" if record["returncode"] == 0 else "SKIPPED (locked by a live process)"
+              if record["returncode"] == BUSY else f"FAILED (rc {record['returncode']}, see {record['log']})")
     print(f"[{_fmt(record['end'])}] {status}: {record['name']} (started {_fmt(record['start'])}, "
           f"{record['duration']:.1f} s) -- {done}/{total} jobs done", flush=True)
 
@@ -274,7 +328,7 @@ def _report(record: dict[str, Any], done: int, total: int) -> None:
 def run_local(jobs: Sequence[Job], suite_dir: str, workers: int, total: int, n_done: int) -> list[dict[str, Any]]:
     """Jobs in a process pool of ``workers`` processes (each job's own training process has 1 torch thread)."""
     records = []
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=die_with_parent) as pool:
         pending = {}
         for job in jobs:
             pending[pool.submit(run_job, job, suite_dir)] = job
@@ -395,9 +449,8 @@ def finished_records(suite_dir: str) -> list[dict[str, Any]]:
         return []
     records = []
     for name in sorted(os.listdir(folder)):
-        if name.endswith(".done.json"):
-            with open(os.path.join(folder, name)) as f:
-                records.append(json.load(f))
+        if name.endswith(".done.json") and (record := _read_record(os.path.join(folder, name))) is not None:
+            records.append(record)
     return records
 
 

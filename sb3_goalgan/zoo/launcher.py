@@ -36,7 +36,6 @@ from __future__ import annotations
 import ast
 import contextlib
 import copy
-import json
 import os
 import sys
 from collections.abc import Iterator, Sequence
@@ -44,6 +43,7 @@ from typing import Any
 
 import yaml
 
+from sb3_goalgan.checkpoint import atomic_write_json
 from sb3_goalgan.zoo import context
 
 #: Algorithms this project adds to rl-zoo3's ``ALGOS``.
@@ -114,9 +114,7 @@ def _write_run_info(manager: Any) -> None:
         "seed": manager.seed,
         "log_folder": os.path.abspath(manager.log_folder),
     }
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(info, f)
+    atomic_write_json(path, info)  # read by the suite runner, which may be killed and rerun at any moment
 
 
 def _prepare_demonstrations(manager: Any, hyperparams: dict[str, Any]) -> None:
