@@ -124,3 +124,85 @@ def test_aggregate_known_logs(suite, tmp_path):
     assert suite.refresh_readme(str(readme), str(tmp_path))
     text = readme.read_text()
     assert "old" not in text and "### coverage" in text and "### fetch" in text and text.endswith("rest\n")
+
+
+#: A stand-in training process: reports a run folder as the launcher does, writes its pid, then sleeps.
+_SLEEPER = (
+    "import json, os, sys, time\n"
+    "run_dir = os.path.join(sys.argv[1], 'run'); os.makedirs(run_dir, exist_ok=True)\n"
+    "json.dump({'save_path': run_dir}, open(os.environ['SB3_GOALGAN_RUN_INFO'], 'w'))\n"
+    "open(os.path.join(sys.argv[1], 'child.pid'), 'w').write(str(os.getpid()))\n"
+    "time.sleep(float(sys.argv[2]))\n"
+)
+
+
+def _sleeper_job(suite, tmp_path, monkeypatch, seconds):
+    job = suite.make_jobs(suite.SUITES["tiny"])[0]
+    monkeypatch.setattr(type(job), "command", lambda self, d: [sys.executable, "-c", _SLEEPER, str(tmp_path),
+                                                               str(seconds)])
+    return job
+
+
+def test_damaged_records_are_rerun_and_a_locked_job_is_left_alone(suite, tmp_path, monkeypatch):
+    import fcntl
+
+    suite_dir = str(tmp_path / "tiny")
+    job = _sleeper_job(suite, tmp_path, monkeypatch, 0)
+    paths = suite._paths(suite_dir, job)
+    os.makedirs(os.path.dirname(paths["done"]))
+    with open(paths["done"], "w") as f:
+        f.write('{"name": "trunc')  # a truncated done-marker: reported, the job is not done
+    assert not suite.is_done(suite_dir, job) and not os.path.exists(paths["done"])
+    assert suite.finished_records(suite_dir) == []
+
+    # A live process (here: this test) holds the job's lock: the job is skipped and its folder kept.
+    live_folder = tmp_path / "live_run"
+    live_folder.mkdir()
+    with open(paths["run"], "w") as f:
+        json.dump({"save_path": str(live_folder)}, f)
+    lock = os.open(paths["done"][: -len(".done.json")] + ".lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    try:
+        record = suite.run_job(job, suite_dir)
+    finally:
+        os.close(lock)
+    assert record["returncode"] == suite.BUSY and live_folder.exists() and os.path.exists(paths["run"])
+
+    # Lock released, run record truncated: the job runs again and finishes.
+    with open(paths["run"], "w") as f:
+        f.write('{"save_pa')
+    record = suite.run_job(job, suite_dir)
+    assert record["returncode"] == 0 and record["run_dir"] == str(tmp_path / "run") and suite.is_done(suite_dir, job)
+
+
+def test_killing_the_suite_takes_its_training_processes_down(suite, tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    script = os.path.join(ROOT, "benchmarks", "suite.py")
+    parent = subprocess.Popen([sys.executable, "-c", (
+        "import importlib.util, os, sys\n"
+        f"spec = importlib.util.spec_from_file_location('benchmark_suite', {script!r})\n"
+        "suite = importlib.util.module_from_spec(spec); sys.modules['benchmark_suite'] = suite\n"
+        "spec.loader.exec_module(suite)\n"
+        "job = suite.make_jobs(suite.SUITES['tiny'])[0]\n"
+        f"type(job).command = lambda self, d: [sys.executable, '-c', {_SLEEPER!r}, {str(tmp_path)!r}, '600']\n"
+        f"suite.run_local([job], {str(tmp_path / 'tiny')!r}, workers=1, total=1, n_done=0)\n")], cwd=ROOT)
+    pid_file = tmp_path / "child.pid"
+    for _ in range(600):
+        if pid_file.exists() and pid_file.read_text():
+            break
+        time.sleep(0.1)
+    child = int(pid_file.read_text())
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    for _ in range(300):  # the pool worker dies with the suite, the training process with the worker
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(child, signal.SIGKILL)
+        pytest.fail("the training process outlived the killed suite")
