@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -41,7 +42,7 @@ from sb3_goalgan.goalgan.labels import (
     success_per_goal,
 )
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
-from sb3_goalgan.goals.base import make_registered_env
+from sb3_goalgan.goals.base import check_goals, make_registered_env
 from sb3_goalgan.goals.coverage import evaluate_coverage
 
 METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
@@ -174,6 +175,9 @@ class GoalGANCallback(BaseCallback):
         self._carried_records: list[dict[str, np.ndarray]] = []
         self.last_labels: np.ndarray | None = None  # difficulty labels of the last labelled set (for plots)
         self.last_labelled_goals: np.ndarray | None = None
+        #: Non-finite goals (a diverged GAN's NaN) replaced before reaching the envs, over the whole run.
+        self.n_nonfinite_goals = 0
+        self._warned: set[str] = set()  # which of the once-per-run warnings were given
 
     # -- set-up -----------------------------------------------------------------------------------------------
     def _make_label_env(self) -> GoalCurriculumWrapper:
@@ -190,10 +194,14 @@ class GoalGANCallback(BaseCallback):
         return env
 
     def _init_callback(self) -> None:
-        if not self.training_env.env_is_wrapped(GoalCurriculumWrapper)[0]:
+        # Every copy, not only env 0: goals are pushed to (and outcomes read from) all of them with env_method.
+        wrapped = self.training_env.env_is_wrapped(GoalCurriculumWrapper)
+        missing = [i for i, ok in enumerate(wrapped) if not ok]
+        if missing:
             raise ValueError(
-                "GoalGANCallback needs every training env wrapped in GoalCurriculumWrapper "
-                "(e.g. make_vec_env(..., wrapper_class=GoalCurriculumWrapper))"
+                f"GoalGANCallback needs every training env wrapped in GoalCurriculumWrapper "
+                f"(e.g. make_vec_env(..., wrapper_class=GoalCurriculumWrapper)): training env indices {missing} "
+                f"of {len(wrapped)} are not"
             )
         # learn() may be called several times (chunked training, resumed runs): set up once.
         if self.label_env is None:
@@ -222,7 +230,7 @@ class GoalGANCallback(BaseCallback):
             if self.method in _GAN_METHODS:
                 assert self.gan is not None
                 achieved = self._achieved_goals_of_current_policy(self.init_episodes)
-                self.gan.pretrain(achieved, self.init_gan_iterations)
+                self._check_gan_losses(self.gan.pretrain(achieved, self.init_gan_iterations), "pretraining")
             self.goals = self._next_goals()
             self.curriculum_seconds += time.perf_counter() - start
         self._push_goals()
@@ -257,6 +265,7 @@ class GoalGANCallback(BaseCallback):
             positive = labels if self.method == "goalgan" else np.ones_like(labels)
             if positive.sum() > 0:
                 losses = self.gan.train(goals, positive, self.gan_iterations)
+                self._check_gan_losses(losses, f"iteration {self.iteration}")
                 self.buffer.add(goals[positive > 0])
             else:
                 self.logger.record("curriculum/gan_skipped", 1)
@@ -323,6 +332,7 @@ class GoalGANCallback(BaseCallback):
             n_rollouts=self.n_rollouts,
             deterministic=self.label_deterministic,
             seed=int(self.rng.integers(2**31)),
+            require_feasible=False,  # a curriculum's goals may all be infeasible (early, or the uniform baseline)
         )
         self.curriculum_env_steps += int(result.env_steps)
         return np.asarray(result.per_goal, dtype=np.float64)
@@ -401,7 +411,53 @@ class GoalGANCallback(BaseCallback):
         return goals[: self.n_goals]
 
     def _push_goals(self) -> None:
+        assert self.goals is not None
+        self.goals = self._finite_goals(self.goals)
         self.training_env.env_method("set_goals", self.goals)
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(message, RuntimeWarning, stacklevel=3)
+        if self.verbose:
+            print(f"[GoalGAN] {message}")
+
+    def _finite_goals(self, goals: np.ndarray) -> np.ndarray:
+        """``goals`` with every non-finite goal replaced, logged as ``curriculum/nonfinite_goals``.
+
+        A diverged GAN samples NaN goals; pushed to the envs they reach the policy's observations and crash the
+        learner inside torch. They are replaced by goals from the goal buffer (GOID goals found so far) or, while
+        it is empty, by uniform goals in the goal box, and the run goes on; a warning is given once per run.
+        """
+        goals = check_goals(goals, self.adapter.goal_dim, name="goals", owner="GoalGANCallback", finite=False).copy()
+        bad = ~np.isfinite(goals).all(axis=1)
+        n_bad = int(bad.sum())
+        self.logger.record("curriculum/nonfinite_goals", n_bad)
+        if n_bad == 0:
+            return goals
+        assert self.buffer is not None
+        source = "goal buffer" if len(self.buffer) else "uniform goals in the goal box"
+        goals[bad] = self.buffer.sample(n_bad) if len(self.buffer) else self.adapter.sample_uniform(self.rng, n_bad)
+        self.n_nonfinite_goals += n_bad
+        self._warn_once(
+            "nonfinite_goals",
+            f"GoalGANCallback: {n_bad} of {len(goals)} goals of iteration {self.iteration} are not finite (NaN / inf: "
+            f"has the GAN diverged?); replaced by goals from the {source} (logged as curriculum/nonfinite_goals, "
+            "warned once)",
+        )
+        return goals
+
+    def _check_gan_losses(self, losses: dict[str, float], stage: str) -> None:
+        """Say so (warn once, log ``curriculum/gan_nonfinite_loss``) when the GAN's losses are NaN / inf."""
+        finite = bool(np.isfinite([losses["d_loss"], losses["g_loss"]]).all())
+        self.logger.record("curriculum/gan_nonfinite_loss", int(not finite))
+        if not finite:
+            self._warn_once(
+                "nonfinite_loss",
+                f"GoalGANCallback: the GAN's losses are not finite at {stage} (d_loss={losses['d_loss']}, "
+                f"g_loss={losses['g_loss']}): the GAN has diverged and its goals are no longer a curriculum; "
+                "non-finite goals are replaced (curriculum/nonfinite_goals). Try a lower gan_kwargs['lr'].",
+            )
 
     # -- persistence --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -19,6 +19,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_goalgan.goals.base import check_bounds, check_goals
+
 
 def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation: type[nn.Module], **act_kwargs: Any) -> nn.Sequential:
     layers: list[nn.Module] = []
@@ -62,12 +64,10 @@ class GoalGAN:
         device: str | th.device = "cpu",
         seed: int | None = None,
     ):
-        self.goal_low = np.asarray(goal_low, dtype=np.float32).reshape(-1)
-        self.goal_high = np.asarray(goal_high, dtype=np.float32).reshape(-1)
-        if self.goal_low.shape != self.goal_high.shape:
-            raise ValueError(f"goal_low {self.goal_low.shape} and goal_high {self.goal_high.shape} differ in shape")
-        if not np.all(self.goal_high > self.goal_low):
-            raise ValueError("goal_high must be strictly greater than goal_low in every dimension")
+        # Finite and strictly ordered: the GAN normalises goals by (goal_high - goal_low).
+        self.goal_low, self.goal_high = check_bounds(goal_low, goal_high, owner="GoalGAN")
+        if noise_dim < 1 or batch_size < 1:
+            raise ValueError(f"GoalGAN: noise_dim and batch_size must be >= 1, got {noise_dim} and {batch_size}")
         self.goal_dim = int(self.goal_low.shape[0])
         self.noise_dim = noise_dim
         self.a, self.b, self.c = a, b, c
@@ -104,6 +104,7 @@ class GoalGAN:
 
     def discriminate(self, goals: np.ndarray) -> np.ndarray:
         """Discriminator output D(g) for goals in env units, shape ``(n,)``."""
+        goals = check_goals(goals, self.goal_dim, owner="GoalGAN.discriminate")
         with th.no_grad():
             x = th.as_tensor(self.normalize(goals), device=self.device)
             return self.discriminator(x).squeeze(-1).cpu().numpy()
@@ -114,14 +115,18 @@ class GoalGAN:
         :param goals: goals in env units, shape ``(n, goal_dim)``
         :param labels: 1 for goals the generator should produce (GOID), 0 otherwise, shape ``(n,)``
         :param n_iterations: number of minibatch steps (the original code used 200-300 per outer iteration)
-        :return: mean discriminator and generator losses over the iterations
+        :return: mean discriminator and generator losses over the iterations (NaN if the GAN has diverged: the
+            caller, :class:`~sb3_goalgan.goalgan.callback.GoalGANCallback`, reports it)
+        :raises ValueError: goals of the wrong shape or not finite, labels not matching them
         """
-        goals = np.asarray(goals, dtype=np.float32).reshape(-1, self.goal_dim)
-        labels = np.asarray(labels, dtype=np.float32).reshape(-1)
-        if len(goals) != len(labels):
-            raise ValueError(f"{len(goals)} goals but {len(labels)} labels")
+        goals = check_goals(goals, self.goal_dim, owner="GoalGAN.train")
+        labels = np.asarray(labels, dtype=np.float32)
+        if labels.ndim != 1 or len(goals) != len(labels):
+            raise ValueError(f"GoalGAN.train: labels must have shape ({len(goals)},) like goals, got {labels.shape}")
+        if not np.isfinite(labels).all():
+            raise ValueError("GoalGAN.train: labels must be finite")
         if len(goals) == 0:
-            raise ValueError("cannot train the GAN on an empty goal set")
+            raise ValueError("GoalGAN.train: cannot train the GAN on an empty goal set")
         x_all = th.as_tensor(self.normalize(goals), device=self.device)
         y_all = th.as_tensor(labels, device=self.device)
         d_losses, g_losses = [], []
@@ -150,6 +155,7 @@ class GoalGAN:
     def pretrain(self, goals: np.ndarray, n_iterations: int) -> dict[str, float]:
         """Fit the generator to ``goals`` (all positive): the paper initialises the GAN from goals
         the untrained policy already reaches (Section 4.3)."""
+        goals = check_goals(goals, self.goal_dim, owner="GoalGAN.pretrain")
         return self.train(goals, np.ones(len(goals), dtype=np.float32), n_iterations)
 
     # -- persistence -------------------------------------------------------------------------------------------

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_goalgan.goals.base import check_goals
+
 
 class GoalBuffer:
     """Stores goals, accepting a new one only if it is farther than ``coll_eps`` from every stored goal.
@@ -19,6 +21,8 @@ class GoalBuffer:
     def __init__(self, goal_dim: int, coll_eps: float = 0.3, max_size: int = 100_000, seed: int | None = None):
         if coll_eps < 0:
             raise ValueError(f"coll_eps must be >= 0, got {coll_eps}")
+        if goal_dim < 1 or max_size < 1:
+            raise ValueError(f"GoalBuffer: goal_dim and max_size must be >= 1, got {goal_dim} and {max_size}")
         self.goal_dim = goal_dim
         self.coll_eps = coll_eps
         self.max_size = max_size
@@ -32,8 +36,9 @@ class GoalBuffer:
         """Add goals one by one (so near-duplicates within ``goals`` are also rejected).
 
         :return: number of goals accepted
+        :raises ValueError: goals not of shape ``(n, goal_dim)`` or not finite (a NaN goal would be replayed forever)
         """
-        goals = np.asarray(goals, dtype=np.float32).reshape(-1, self.goal_dim)
+        goals = check_goals(goals, self.goal_dim, owner="GoalBuffer.add")
         accepted = 0
         for goal in goals:
             if len(self.goals) and np.min(np.linalg.norm(self.goals - goal, axis=1)) <= self.coll_eps:
@@ -55,5 +60,6 @@ class GoalBuffer:
         return {"goals": self.goals.copy(), "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.goals = np.asarray(state["goals"], dtype=np.float32).reshape(-1, self.goal_dim)
+        goals = check_goals(state["goals"], self.goal_dim, name="state['goals']", owner="GoalBuffer.load_state_dict")
+        self.goals = goals.copy()
         self.rng.bit_generator.state = state["rng"]

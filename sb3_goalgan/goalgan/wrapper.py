@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_goalgan.goals import make_adapter
-from sb3_goalgan.goals.base import GoalAdapter
+from sb3_goalgan.goals.base import GoalAdapter, check_goals, unwrapped_chain
 
 REWARD_TYPES = ("env", "negative_sparse", "l2")
 
@@ -23,6 +25,11 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     goals through unchanged (it still records outcomes).
 
     Success is the paper's: within epsilon of the goal at any step of the horizon.
+
+    ``make_vec_env(..., wrapper_class=GoalCurriculumWrapper)`` puts SB3's ``Monitor`` *inside* this wrapper. When
+    this wrapper ends an episode the env below did not (``terminate_on_success``), it closes that episode in every
+    inner ``Monitor`` too, so that ``info["episode"]`` -- what SB3's ``rollout/ep_len_mean``, ``evaluate_policy``
+    and ``EvalCallback`` count episodes by -- and the monitor CSV see every episode this wrapper ends.
 
     :param env: a goal-conditioned env (Dict observation with ``achieved_goal`` / ``desired_goal``)
     :param adapter: how to set goals on this env; detected from the env when None
@@ -65,13 +72,20 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     # -- called by the curriculum through env_method ------------------------------------------------------------
     def set_goals(self, goals: np.ndarray | None) -> None:
-        """Replace the goal set (``None`` restores the env's own goal distribution)."""
+        """Replace the goal set (``None`` restores the env's own goal distribution).
+
+        :raises ValueError: goals not of shape ``(n >= 1, goal_dim)``, or not finite: the last line of defence
+            against a diverged GAN's NaN goals, which would otherwise reach the policy's observations and crash the
+            learner inside torch (the curriculum callback replaces them before they get here)
+        """
         if goals is None:
             self.goals = None
             return
-        goals = np.asarray(goals, dtype=np.float32)
-        if goals.ndim != 2 or goals.shape[1] != self.adapter.goal_dim or len(goals) == 0:
-            raise ValueError(f"goals must have shape (n >= 1, {self.adapter.goal_dim}), got {goals.shape}")
+        goals = check_goals(goals, self.adapter.goal_dim, owner="GoalCurriculumWrapper.set_goals")
+        if len(goals) == 0:
+            raise ValueError(
+                f"GoalCurriculumWrapper.set_goals: goals must hold at least one goal, got shape {goals.shape}"
+            )
         self.goals = goals
 
     def set_reward_type(self, reward_type: str) -> None:
@@ -108,6 +122,7 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         assert self._goal is not None, "call reset() before step()"
+        inner_done = terminated or truncated
         self._reached = self._reached or bool(self.adapter.success(obs["achieved_goal"], self._goal))
         if self.reward_type != "env":
             reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
@@ -118,7 +133,45 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["is_success"] = float(self._reached)
         if terminated or truncated:
             self._records.append((self._goal_id, self._goal, self._reached))
+            if not inner_done:
+                self._end_inner_monitor_episodes(info)
         return obs, reward, terminated, truncated, info
+
+    def _end_inner_monitor_episodes(self, info: dict[str, Any]) -> None:
+        """Close the current episode of every SB3 ``Monitor`` below this wrapper, as its own ``step`` would have.
+
+        Without this, a Monitor inside this wrapper never sees the episodes ended on success: it silently drops
+        them at the next reset (``allow_early_resets``), so ``info["episode"]`` is missing at those ends.
+        ``evaluate_policy`` then counts only time-limit episodes, while ``EvalCallback`` records a success for every
+        ``done``, which gave ragged per-evaluation lists and a crash in ``np.savez`` ("inhomogeneous shape").
+
+        Why here and like this: SB3 2.9.2's Monitor has no method to end an episode from outside, and it can only
+        learn of one through its inner env's ``step``. Inserting a terminating wrapper *below* the Monitor would
+        change the env chain that coverage evaluation and spec re-creation rely on. So this repeats the
+        end-of-episode block of ``Monitor.step`` on the Monitor's public per-episode state (``rewards``,
+        ``t_start``, ``info_keywords``, ``current_reset_info``, ``results_writer``, ``episode_*`` lists): the
+        episode statistics, the monitor CSV row and ``info["episode"]`` (return = the env's rewards, as for every
+        other episode the Monitor records) are then exactly those of an episode the env itself had ended.
+        Innermost first, so ``info["episode"]`` ends up being the outermost Monitor's, as in a plain Monitor stack.
+        """
+        for wrapper in reversed(unwrapped_chain(self.env)[:-1]):
+            if not isinstance(wrapper, Monitor) or wrapper.needs_reset:
+                continue
+            wrapper.needs_reset = True
+            ep_rew = sum(wrapper.rewards)
+            ep_len = len(wrapper.rewards)
+            ep_info: dict[str, Any] = {
+                "r": round(ep_rew, 6), "l": ep_len, "t": round(time.time() - wrapper.t_start, 6)
+            }
+            for key in wrapper.info_keywords:
+                ep_info[key] = info[key]
+            wrapper.episode_returns.append(ep_rew)
+            wrapper.episode_lengths.append(ep_len)
+            wrapper.episode_times.append(time.time() - wrapper.t_start)
+            ep_info.update(wrapper.current_reset_info)
+            if wrapper.results_writer:
+                wrapper.results_writer.write_row(ep_info)
+            info["episode"] = ep_info
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """Vectorised like the env's own, so ``HerReplayBuffer`` relabels with the same reward."""

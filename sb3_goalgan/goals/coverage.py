@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_goalgan.envs.point_mass import PointMassEnv
-from sb3_goalgan.goals.base import GoalAdapter, make_registered_env, unwrapped_chain
+from sb3_goalgan.goals.base import GoalAdapter, check_goals, make_registered_env, unwrapped_chain
 
 #: A policy: an SB3 model (anything with ``predict(obs, deterministic=...)``) or ``obs_batch -> actions``.
 PolicyLike = Any
@@ -130,6 +130,7 @@ def evaluate_coverage(
     max_steps: int | None = None,
     batched: bool | None = None,
     n_envs: int | None = None,
+    require_feasible: bool = True,
 ) -> CoverageResult:
     """Success rate of a policy over a fixed set of goals (Goal GAN's coverage).
 
@@ -153,6 +154,11 @@ def evaluate_coverage(
     :param max_steps: horizon; ``None`` for the env's time limit (the episode also ends when the env says so)
     :param batched: force (``True``) or forbid (``False``) the point-mass fast path; ``None`` = auto
     :param n_envs: lockstep envs for a single ``env`` outside the fast path; ``None`` = 16 if it can be copied
+    :param require_feasible: raise if no goal is feasible (``adapter.is_feasible``): coverage is measured on
+        feasible goals, and a grid without one would report a meaningless 0.0. ``False`` for other success
+        estimates, e.g. labelling a curriculum's goals, which may all lie outside the feasible set
+    :raises ValueError: goals of the wrong shape or not finite; empty goals or no feasible goal when
+        ``require_feasible``
     """
     envs = list(env) if isinstance(env, Sequence) else [env]
     single = not isinstance(env, Sequence)
@@ -162,8 +168,7 @@ def evaluate_coverage(
         from sb3_goalgan.goals import make_adapter
 
         adapter = make_adapter(envs[0])
-    goals = adapter.feasible_goals() if goals is None else np.asarray(goals, dtype=np.float32)
-    goals = goals.reshape(-1, adapter.goal_dim)
+    goals = coverage_goals(adapter, goals, _env_label(envs[0]), "evaluate_coverage", require_feasible)
     if n_rollouts < 1:
         raise ValueError(f"n_rollouts must be >= 1, got {n_rollouts}")
     horizon = max_steps if max_steps is not None else episode_horizon(envs[0])
@@ -191,6 +196,50 @@ def evaluate_coverage(
         env_steps=int(steps),
         n_rollouts=n_rollouts,
     )
+
+
+def _env_label(env: Any) -> str:
+    """The env's registered id or class name, for error messages."""
+    from sb3_goalgan.goals import env_name
+
+    try:
+        return env_name(env)
+    except AttributeError:
+        return type(env).__name__
+
+
+def coverage_goals(
+    adapter: GoalAdapter, goals: np.ndarray | None, env_label: str, owner: str, require_feasible: bool = True
+) -> np.ndarray:
+    """The goals to evaluate, shape ``(n, goal_dim)`` float32: ``goals`` or, if ``None``, the adapter's grid.
+
+    Checked with :func:`~sb3_goalgan.goals.base.check_goals` and, if ``require_feasible``,
+    :func:`check_coverage_grid`.
+    """
+    if goals is None:
+        name = f"{type(adapter).__name__}.feasible_goals()"
+        goals = check_goals(adapter.feasible_goals(), adapter.goal_dim, name=name, owner=owner)
+    else:
+        goals = check_goals(goals, adapter.goal_dim, name="goals", owner=owner)
+    if require_feasible:
+        check_coverage_grid(adapter, goals, env_label, owner)
+    return goals
+
+
+def check_coverage_grid(adapter: GoalAdapter, goals: np.ndarray, env_label: str, owner: str) -> None:
+    """Raise ``ValueError`` if the coverage grid ``goals`` is empty or holds no feasible goal of ``adapter``.
+
+    A coverage of 0.0 on such a grid says nothing about the policy; it is an adapter / goal-grid mistake (a wrong
+    maze, goals meant for another env), reported here with the env and the adapter named.
+    """
+    where = f"{owner}: the goal grid of {env_label} ({type(adapter).__name__})"
+    if len(goals) == 0:
+        raise ValueError(f"{where} is empty: there is no goal to measure coverage on")
+    if not np.asarray(adapter.is_feasible(goals)).any():
+        raise ValueError(
+            f"{where} has no feasible goal ({len(goals)} goals, none feasible according to the adapter): "
+            "coverage would always be 0.0; pass goals inside the env's feasible set"
+        )
 
 
 def _rollout_point_mass(
@@ -315,7 +364,8 @@ class CoverageEvalCallback(BaseCallback):
 
             env_id = env_name(first_env)
         self.adapter = adapter
-        self.goals = adapter.feasible_goals() if goals is None else np.asarray(goals, dtype=np.float32)
+        # Checked now rather than at the first evaluation, possibly hours into training.
+        self.goals = coverage_goals(adapter, goals, env_id, "CoverageEvalCallback")
         self.eval_freq = int(eval_freq)
         self.n_rollouts = int(n_rollouts)
         self.log_path = None if log_path is None else os.fspath(log_path)
@@ -423,6 +473,7 @@ __all__ = [
     "CoverageResult",
     "CoverageEvalCallback",
     "evaluate_coverage",
+    "check_coverage_grid",
     "predict_actions",
     "episode_horizon",
     "append_result_row",

@@ -48,11 +48,15 @@ class FetchAdapter(GoalAdapter):
                 high[2] += FETCH_AIR_HEIGHT
         else:
             low, high = center - target_range, center + target_range
-        self.goal_low = low.astype(np.float32)
-        self.goal_high = high.astype(np.float32)
+        # Not strict: Push / Slide goals all lie at the table height (low == high in z).
+        self._set_goal_bounds(low, high, source=f"target_range={target_range}", strict=False)
         self.distance_threshold = float(u.distance_threshold)
         self._varying = self.goal_high > self.goal_low
         n_varying = int(self._varying.sum())
+        if grid_points is not None and (
+            isinstance(grid_points, bool) or not isinstance(grid_points, (int, np.integer)) or grid_points < 1
+        ):
+            raise ValueError(f"FetchAdapter: grid_points must be an int >= 1, got {grid_points!r}")
         self.grid_points = int(grid_points) if grid_points is not None else (5 if n_varying >= 3 else 10)
 
     def reset_to_goal(
@@ -74,7 +78,7 @@ class FetchAdapter(GoalAdapter):
         return np.stack([m.ravel() for m in mesh], axis=1).astype(np.float32)
 
     def is_feasible(self, goals: np.ndarray) -> np.ndarray:
-        goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.goal_dim)
+        goals = self.check_goals(goals, owner="FetchAdapter.is_feasible", finite=False, dtype=np.float64)
         # Tolerance: the degenerate z of Push is a float64 table height compared with float32 goals.
         tol = 1e-5
         return np.all((goals >= self.goal_low - tol) & (goals <= self.goal_high + tol), axis=1)

@@ -14,7 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_goalgan.goals.base import GoalAdapter, rewrap_observation
+from sb3_goalgan.goals.base import GoalAdapter, _check_n, rewrap_observation
 
 #: Success radius hard-coded in Gymnasium-Robotics' ``MazeEnv`` (``compute_reward``, ``compute_terminated``).
 MAZE_DISTANCE_THRESHOLD = 0.45
@@ -67,9 +67,14 @@ class MazeAdapter(GoalAdapter):
         self.free_centers = np.array([self.cell_center(cell) for cell in self.free_cells])
 
         half = self.scaling / 2
-        self.goal_low = (self.free_centers.min(axis=0) - half).astype(np.float32)
-        self.goal_high = (self.free_centers.max(axis=0) + half).astype(np.float32)
+        # maze_size_scaling <= 0 (or inf) would give an empty or infinite box: checked where the bounds enter.
+        self._set_goal_bounds(
+            self.free_centers.min(axis=0) - half, self.free_centers.max(axis=0) + half,
+            source=f"free cells of the maze, maze_size_scaling={self.scaling}",
+        )
         self.distance_threshold = MAZE_DISTANCE_THRESHOLD
+        if isinstance(cell_grid, bool) or not isinstance(cell_grid, (int, np.integer)) or cell_grid < 1:
+            raise ValueError(f"MazeAdapter: cell_grid must be an int >= 1 (goals per cell side), got {cell_grid!r}")
         self.cell_grid = int(cell_grid)
 
         if isinstance(start_cell, str):
@@ -104,9 +109,11 @@ class MazeAdapter(GoalAdapter):
         return 0 <= row < self.walls.shape[0] and 0 <= col < self.walls.shape[1] and not self.walls[row, col]
 
     def is_feasible(self, goals: np.ndarray) -> np.ndarray:
-        cells = self.cells_of(goals)
+        goals = self.check_goals(goals, owner="MazeAdapter.is_feasible", finite=False, dtype=np.float64)
+        finite = np.isfinite(goals).all(axis=1)  # NaN / inf goals are infeasible, not an error
+        cells = self.cells_of(np.where(finite[:, None], goals, 0.0))
         rows, cols = cells[:, 0], cells[:, 1]
-        inside = (rows >= 0) & (rows < self.walls.shape[0]) & (cols >= 0) & (cols < self.walls.shape[1])
+        inside = finite & (rows >= 0) & (rows < self.walls.shape[0]) & (cols >= 0) & (cols < self.walls.shape[1])
         free = np.zeros(len(cells), dtype=bool)
         free[inside] = ~self.walls[rows[inside], cols[inside]]
         return free
@@ -120,6 +127,7 @@ class MazeAdapter(GoalAdapter):
         return (self.free_centers[:, None, :] + sub[None]).reshape(-1, 2).astype(np.float32)
 
     def sample_feasible(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        n = _check_n(n, "MazeAdapter.sample_feasible")
         # All cells have the same area, so "uniform over free space" = uniform cell, then uniform inside it.
         idx = rng.integers(len(self.free_centers), size=n)
         noise = rng.uniform(-self.scaling / 2, self.scaling / 2, size=(n, 2))

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_goalgan.envs.point_mass import PointMassEnv
-from sb3_goalgan.goals.base import GoalAdapter
+from sb3_goalgan.goals.base import GoalAdapter, _check_n, check_bounds
 
 
 class PointMassAdapter(GoalAdapter):
@@ -33,11 +33,24 @@ class PointMassAdapter(GoalAdapter):
         if not isinstance(unwrapped, PointMassEnv):
             raise ValueError(f"PointMassAdapter needs a PointMassEnv, got {type(unwrapped).__name__}")
         self.n_dims = unwrapped.n_dims
-        self.goal_low = unwrapped.goal_low.copy()
-        self.goal_high = unwrapped.goal_high.copy()
-        self.feasible_low = unwrapped.feasible_low.copy()
-        self.feasible_high = unwrapped.feasible_high.copy()
+        # Checked here, where the env's bounds enter the goal layer: an infinite box (goal_range=inf) can't be
+        # sampled, gridded or normalised for the GAN, and inverted feasible bounds would give an empty grid.
+        self._set_goal_bounds(unwrapped.goal_low, unwrapped.goal_high, source="the PointMassEnv goal box")
+        self.feasible_low, self.feasible_high = check_bounds(
+            unwrapped.feasible_low,
+            unwrapped.feasible_high,
+            names=("feasible_low", "feasible_high"),
+            owner="PointMassAdapter (the PointMassEnv feasible region)",
+            strict=False,
+        )
+        if self.feasible_low.shape != (self.n_dims,):
+            raise ValueError(
+                f"PointMassAdapter: feasible_low / feasible_high must have shape ({self.n_dims},), "
+                f"got {self.feasible_low.shape}"
+            )
         self.distance_threshold = float(unwrapped.distance_threshold)
+        if not (np.isfinite(grid_spacing) and grid_spacing > 0):
+            raise ValueError(f"PointMassAdapter: grid_spacing must be finite and > 0, got {grid_spacing}")
         self.grid_spacing = float(grid_spacing)
         self.grid_seed = int(grid_seed)
 
@@ -62,10 +75,13 @@ class PointMassAdapter(GoalAdapter):
         return grid.astype(np.float32)
 
     def is_feasible(self, goals: np.ndarray) -> np.ndarray:
-        goals = np.asarray(goals).reshape(-1, self.n_dims)
+        # NaN / inf goals are simply infeasible here, not an error.
+        goals = self.check_goals(goals, owner="PointMassAdapter.is_feasible", finite=False,
+                                 dtype=np.float64)
         return np.all((goals >= self.feasible_low) & (goals <= self.feasible_high), axis=1)
 
     def sample_feasible(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        n = _check_n(n, "PointMassAdapter.sample_feasible")
         return rng.uniform(self.feasible_low, self.feasible_high, size=(n, self.n_dims)).astype(np.float32)
 
     def draw(self, ax: Any) -> None:
