@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import os
+import warnings
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -93,7 +94,8 @@ class DemoHerReplayBuffer(HerReplayBuffer):
     :param demonstrations: Demonstration episodes (a :class:`Demonstrations` or the path of its ``.npz``), or None
     :param demo_batch_size: Demonstration transitions appended to each :meth:`sample` batch (the original
         goalGAIL used 96 next to 256 agent transitions). Only used when the demonstrations have actions
-        (state-only demos cannot enter the critic update; they still feed :meth:`sample_discriminator`)
+        (state-only demos cannot enter the critic update; they still feed :meth:`sample_discriminator`).
+        Demonstrations are sampled with replacement; more than there are demonstration transitions gives a warning
     :param demo_relabel_prob: Share of the demonstration rows relabelled with a future achieved goal of the
         same demo episode ("expert relabelling", Sec. 4.2; 0.8 as in the original code, 1 allowed)
     :param relabel_done: Done flag of relabelled transitions. ``"stored"`` (SB3's behaviour): keep the stored
@@ -184,6 +186,22 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         self._valid_indices = None
         super()._compute_episode_length(env_idx)
 
+    def reset(self) -> None:
+        """Empty the agent part of the buffer (the demonstrations stay): afterwards it samples as a fresh buffer.
+
+        SB3's ``reset`` only rewinds ``pos`` / ``full``: the episode bookkeeping (``ep_start``, ``ep_length``,
+        the current episodes' starts) and the cache of sampleable rows kept describing the old episodes, so that
+        after ``reset()`` + ``add()`` the new episodes got wrong starts ("future": ``ValueError: low >= high``,
+        "final" / "episode": goals from the wrong rows) and the old rows stayed sampleable.
+        """
+        super().reset()
+        self.ep_start.fill(0)
+        self.ep_length.fill(0)
+        self._current_ep_start.fill(0)
+        if self.copy_info_dict:
+            self.infos = np.array([[{} for _ in range(self.n_envs)] for _ in range(self.buffer_size)])
+        self._valid_indices = None
+
     # ------------------------------------------------------------------ demonstrations
 
     def set_demonstrations(self, demonstrations: Demonstrations | str | os.PathLike | None) -> None:
@@ -209,6 +227,12 @@ class DemoHerReplayBuffer(HerReplayBuffer):
             self._demo_actions = np.clip(scaled, -1.0, 1.0).astype(self.actions.dtype)
         else:
             self._demo_actions = None
+        if self.n_demo_samples > demos.n_transitions:
+            warnings.warn(
+                f"demo_batch_size={self.demo_batch_size} is larger than the {demos.n_transitions} demonstration "
+                "transitions: they are sampled with replacement, so every batch repeats some",
+                stacklevel=2,
+            )
 
     @property
     def n_demo_samples(self) -> int:

@@ -18,9 +18,15 @@ Demonstrations", ICRA 2018.
 
 from __future__ import annotations
 
+import io
+import json
+import math
+import numbers
 import os
+import pathlib
 import warnings
-from collections.abc import Callable, Sequence
+import zipfile
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -29,8 +35,10 @@ from gymnasium import spaces
 from stable_baselines3 import DDPG
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.save_util import load_from_zip_file, open_path
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.utils import get_device, polyak_update
+from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
@@ -98,7 +106,8 @@ class GoalGAIL(DDPG):
         passed as ``replay_buffer_kwargs=dict(demonstrations=...)``. They are saved with the model.
     :param mode: ``"goalgail"``, ``"gail"``, ``"her"`` or ``"her_bc"`` (see the module docstring)
     :param demo_batch_size: Demonstration transitions added to every gradient step's batch (96 as the
-        original next to 256 agent transitions); 0 to keep demos out of the DDPG update
+        original next to 256 agent transitions); 0 to keep demos out of the DDPG update. They are sampled with
+        replacement: more than there are demonstration transitions is allowed, with a warning
     :param demo_relabel_prob: Probability of relabelling a demonstration with a future achieved goal (0.8)
     :param disc_input: ``"s_s_g"`` (state-only D(s, s', g), the original's released configs) or ``"s_a_g"``
     :param disc_net_arch: Discriminator hidden layers (256, 256)
@@ -136,6 +145,12 @@ class GoalGAIL(DDPG):
         step (2.7 -> 1.0 ms per step of a 3 x 256 critic on one CPU thread); ``optimizer_kwargs={}`` gives SB3's
         default Adam
     :param _init_setup_model: Whether or not to build the networks at the creation of the instance
+
+    Every goalGAIL argument is checked by the constructor (ValueError naming it: finite numbers, probabilities in
+    [0, 1], decay in (0, 1], weights and scales >= 0, counts as ints), and so is the env (a goal env with
+    ``compute_reward``; also by ``set_env`` and ``load``). ``save`` stores the discriminator and its optimiser in
+    a zip member of their own (``goalgail_discriminator.pt``), so that the ``.pth`` entries are DDPG's and
+    ``DDPG.load`` reads a GoalGAIL zip (its policy); ``GoalGAIL.load`` refuses zips of other algorithms.
     """
 
     replay_buffer: DemoHerReplayBuffer | HerReplayBuffer  # type: ignore[assignment]
@@ -216,25 +231,6 @@ class GoalGAIL(DDPG):
             self.policy_kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam
         ):
             self.policy_kwargs = {**self.policy_kwargs, "optimizer_kwargs": {"fused": True}}
-        # Argument checks that do not need the env or the demonstrations; the defaults are valid, so these
-        # pass when ``load`` builds an empty instance (``_init_setup_model=False``) before restoring the data.
-        _check_choice("mode", mode, MODES)
-        _check_choice("disc_input", disc_input, DISC_INPUTS)
-        _check_choice("gail_reward_kind", gail_reward_kind, GAIL_REWARDS)
-        _check_choice("gail_reward_combine", gail_reward_combine, REWARD_COMBINES)
-        if not callable(gail_weight_schedule):
-            _check_choice("gail_weight_schedule", gail_weight_schedule, WEIGHT_SCHEDULES)
-        for name, value in (("n_disc_updates", n_disc_updates), ("demo_batch_size", demo_batch_size)):
-            if value < 0:
-                raise ValueError(f"{name} must be >= 0, got {value}")
-        for name, value in (("disc_train_freq", disc_train_freq), ("anneal_every", anneal_every)):
-            if value < 1:
-                raise ValueError(f"{name} must be >= 1, got {value}")
-        if disc_batch_size is not None and disc_batch_size < 1:
-            raise ValueError(f"disc_batch_size must be >= 1, got {disc_batch_size}")
-        if gail_reward_clip is not None and gail_reward_clip <= 0:
-            raise ValueError(f"gail_reward_clip must be > 0 or None, got {gail_reward_clip}")
-
         # Demonstrations and our own buffer settings may come through replay_buffer_kwargs (SB3 style); take
         # them out so that they are stored once (``self.demonstrations``), not pickled twice with the kwargs.
         self.replay_buffer_kwargs = dict(self.replay_buffer_kwargs)
@@ -273,6 +269,11 @@ class GoalGAIL(DDPG):
         self.bc_weight = bc_weight
         self.bc_q_filter = bc_q_filter
         self.discriminator: GoalDiscriminator | None = None
+        # Argument checks that do not need the env or the demonstrations (again in ``_setup_model``, for the
+        # values ``load`` restores); the defaults are valid, so they pass when ``load`` builds an empty instance.
+        self._check_arguments()
+        if self.env is not None:
+            _check_goal_env(self.env)
 
         if _init_setup_model:
             self._setup_model()
@@ -283,17 +284,42 @@ class GoalGAIL(DDPG):
     def uses_discriminator(self) -> bool:
         return self.mode in ("goalgail", "gail")
 
+    def _check_arguments(self) -> None:
+        """Check every goalGAIL setting (not DDPG's): finite numbers in their ranges, counts as ints, known names.
+
+        Run by the constructor and again by ``_setup_model``, so that values restored by ``load`` (or passed to it
+        as keyword arguments) are checked too. A bad value raises ValueError naming the argument and the value:
+        NaN weights made the actor and critic NaN without an error, a decay > 1 overflowed in the middle of a run.
+        """
+        _check_choice("mode", self.mode, MODES)
+        _check_choice("disc_input", self.disc_input, DISC_INPUTS)
+        _check_choice("gail_reward_kind", self.gail_reward_kind, GAIL_REWARDS)
+        _check_choice("gail_reward_combine", self.gail_reward_combine, REWARD_COMBINES)
+        if not callable(self.gail_weight_schedule):
+            _check_choice("gail_weight_schedule", self.gail_weight_schedule, WEIGHT_SCHEDULES)
+        _check_int("demo_batch_size", self.demo_batch_size, 0)
+        _check_int("n_disc_updates", self.n_disc_updates, 0)
+        _check_int("disc_train_freq", self.disc_train_freq, 1)
+        _check_int("disc_batch_size", self.disc_batch_size, 1, allow_none=True)
+        _check_int("gail_weight_anneal_epochs", self.gail_weight_anneal_epochs, 1)
+        _check_int("anneal_every", self.anneal_every, 1)
+        for i, units in enumerate(self.disc_net_arch):
+            _check_int(f"disc_net_arch[{i}]", units, 1)
+        _check_number("demo_relabel_prob", self.demo_relabel_prob, 0.0, 1.0)
+        _check_number("disc_learning_rate", self.disc_learning_rate, 0.0, low_open=True)
+        _check_number("disc_grad_penalty", self.disc_grad_penalty, 0.0)
+        _check_number("gail_reward_scale", self.gail_reward_scale, 0.0)
+        if self.gail_reward_clip is not None:
+            _check_number("gail_reward_clip", self.gail_reward_clip, 0.0, low_open=True)
+        # With "mix" delta weighs the env reward by 1 - delta: a convex combination only for delta in [0, 1].
+        _check_number("gail_weight", self.gail_weight, 0.0, 1.0 if self.gail_reward_combine == "mix" else None)
+        _check_number("gail_weight_decay", self.gail_weight_decay, 0.0, 1.0, low_open=True)
+        _check_number("bc_weight", self.bc_weight, 0.0)
+
     def _check_setup(self) -> None:
         """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
-        if not isinstance(self.observation_space, spaces.Dict) or not {
-            "observation",
-            "achieved_goal",
-            "desired_goal",
-        } <= set(self.observation_space.spaces):
-            raise ValueError(
-                "GoalGAIL needs a goal env: a Dict observation space with 'observation', 'achieved_goal' and "
-                f"'desired_goal', got {self.observation_space}"
-            )
+        self._check_arguments()
+        _check_goal_observation_space(self.observation_space)
         if self.mode == "her":
             if self.demonstrations is not None:
                 warnings.warn("mode='her' uses no demonstrations: the given demonstrations are ignored", stacklevel=3)
@@ -312,6 +338,18 @@ class GoalGAIL(DDPG):
                 raise ValueError("mode='her_bc' needs demo_batch_size >= 1")
         if self.uses_discriminator and self.disc_input == "s_a_g" and not self.demonstrations.has_actions:
             raise ValueError("disc_input='s_a_g' needs demonstrations with actions; use disc_input='s_s_g'")
+        n_expert = self._disc_batch_size()
+        n_transitions = self.demonstrations.n_transitions
+        # DemoHerReplayBuffer warns about demo_batch_size; this is the discriminator's own expert batch.
+        if self.uses_discriminator and n_expert > n_transitions and not (
+            self.demonstrations.has_actions and n_expert == self.demo_batch_size
+        ):
+            warnings.warn(
+                f"the discriminator's expert batch ({n_expert} transitions: disc_batch_size={self.disc_batch_size}, "
+                f"demo_batch_size={self.demo_batch_size}) is larger than the {n_transitions} demonstration "
+                "transitions: they are sampled with replacement, so every batch repeats some",
+                stacklevel=3,
+            )
         if self.replay_buffer_class is not None and not issubclass(self.replay_buffer_class, DemoHerReplayBuffer):
             raise ValueError(
                 f"mode={self.mode!r} needs a DemoHerReplayBuffer (sub)class, got {self.replay_buffer_class.__name__}"
@@ -361,9 +399,9 @@ class GoalGAIL(DDPG):
                 net_arch=self.disc_net_arch,
                 activation_fn=self.disc_activation_fn,
             ).to(self.device)
-            # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module, so that
-            # "discriminator.optimizer" can be listed in _get_torch_save_params. Fused (else foreach): one update
-            # of the six small tensors instead of six (same arithmetic).
+            # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module (saved with it,
+            # see ``save``). Fused (else foreach): one update of the six small tensors instead of six (same
+            # arithmetic).
             fused = _fused_adam_available(self.device)
             self.discriminator.optimizer = th.optim.Adam(  # type: ignore[assignment]
                 self.discriminator.parameters(), lr=self.disc_learning_rate,
@@ -372,14 +410,24 @@ class GoalGAIL(DDPG):
         else:
             self.discriminator = None
 
+    def _disc_batch_size(self) -> int:
+        """Agent (and expert) transitions per discriminator update."""
+        return self.disc_batch_size or self.demo_batch_size or 96
+
     # ------------------------------------------------------------------ reward
 
     def current_gail_weight(self) -> float:
-        """delta for the current annealing epoch ``k = num_timesteps // anneal_every``."""
+        """delta for the current annealing epoch ``k = num_timesteps // anneal_every``.
+
+        :raises ValueError: if a callable ``gail_weight_schedule`` returns a weight that is not finite and >= 0
+        """
         epoch = self.num_timesteps // self.anneal_every
         schedule = self.gail_weight_schedule
         if callable(schedule):
-            return float(schedule(epoch))
+            delta = float(schedule(epoch))
+            if not (math.isfinite(delta) and delta >= 0.0):
+                raise ValueError(f"gail_weight_schedule returned {delta} for epoch {epoch}: must be finite and >= 0")
+            return delta
         if schedule == "constant":
             return float(self.gail_weight)
         if schedule == "exponential":
@@ -406,7 +454,7 @@ class GoalGAIL(DDPG):
     def _train_discriminator(self, n_updates: int) -> dict[str, float]:
         """``n_updates`` Adam steps on fresh balanced agent / expert batches; returns averaged statistics."""
         assert self.discriminator is not None and isinstance(self.replay_buffer, DemoHerReplayBuffer)
-        n = self.disc_batch_size or self.demo_batch_size or 96
+        n = self._disc_batch_size()
         sums: dict[str, float] = {}
         for _ in range(n_updates):
             agent, expert = self.replay_buffer.sample_discriminator(n, n, env=self._vec_normalize_env)
@@ -530,18 +578,303 @@ class GoalGAIL(DDPG):
             progress_bar=progress_bar,
         )
 
+    # ------------------------------------------------------------------ env
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``, after checking that ``env`` is a goal env (see :func:`_check_goal_env`).
+
+        :param env: The new environment (a goal env with Dict observations and ``compute_reward``)
+        :param force_reset: Reset the env before the next ``learn`` (SB3's meaning)
+        """
+        wrapped = self._wrap_env(env, self.verbose)
+        _check_goal_env(wrapped)
+        super().set_env(wrapped, force_reset=force_reset)
+
     # ------------------------------------------------------------------ save / load
+    #
+    # The discriminator and its optimiser are not in ``_get_torch_save_params``: their state is stored in the zip
+    # as the extra member ``goalgail_discriminator.pt``, which SB3's ``load_from_zip_file`` (it reads ``*.pth``)
+    # ignores. The ``.pth`` entries are then exactly DDPG's, so ``DDPG.load`` of a GoalGAIL zip gives its policy
+    # (with a discriminator entry among the parameters DDPG's ``set_parameters`` fails, and its DQN fallback then
+    # raised ``KeyError: 'policy.optimizer'``). Zips of the earlier layout (``discriminator.pth``) still load.
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "discriminator"]
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts, torch_vars = super()._get_torch_save_params()
-        if self.discriminator is not None:
-            state_dicts = [*state_dicts, "discriminator", "discriminator.optimizer"]
-        return state_dicts, torch_vars
+    def _discriminator_state(self) -> dict[str, Any]:
+        assert self.discriminator is not None
+        return {
+            "discriminator": self.discriminator.state_dict(),
+            "discriminator.optimizer": self.discriminator.optimizer.state_dict(),
+        }
+
+    def _set_discriminator_state(self, state: dict[str, Any], strict: bool = True, source: str = "") -> None:
+        """Load the discriminator's (and, if present, its optimiser's) state dict.
+
+        :param state: ``{"discriminator": ..., "discriminator.optimizer": ...}``
+        :param strict: ``load_state_dict``'s ``strict`` for the discriminator module
+        :param source: Where the state comes from, for the error message
+        """
+        if self.discriminator is None:
+            raise ValueError(
+                f"{source or 'the parameters'} hold a discriminator, but this GoalGAIL (mode={self.mode!r}) has none"
+            )
+        self.discriminator.load_state_dict(state["discriminator"], strict=strict)
+        if "discriminator.optimizer" in state:
+            self.discriminator.optimizer.load_state_dict(state["discriminator.optimizer"])
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, plus the discriminator and its optimiser in the member ``goalgail_discriminator.pt``.
+
+        :param path: Where to save (a ``.zip`` suffix is added as by SB3), or a writable file object
+        :param exclude: Attributes to leave out, on top of the default ones (SB3's meaning)
+        :param include: Attributes to save although excluded by default (SB3's meaning)
+        """
+        if self.discriminator is None:
+            super().save(path, exclude=exclude, include=include)
+            return
+        archive_bytes = io.BytesIO()
+        super().save(archive_bytes, exclude=exclude, include=include)
+        with zipfile.ZipFile(archive_bytes, mode="a") as archive:
+            with archive.open(DISCRIMINATOR_MEMBER, mode="w", force_zip64=True) as member:
+                th.save(self._discriminator_state(), member)
+        file = open_path(path, "w", verbose=0, suffix="zip")
+        try:
+            file.write(archive_bytes.getvalue())
+        finally:
+            if isinstance(path, (str, pathlib.Path)):
+                file.close()
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfGoalGAIL],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfGoalGAIL:
+        """SB3's ``load`` of a GoalGAIL zip, discriminator and demonstrations included.
+
+        :param path: The zip saved by :meth:`save` (or a readable file object)
+        :param env: The env to continue on (a goal env; HER needs it for ``learn``)
+        :param device: Device of the loaded model
+        :param custom_objects: Saved attributes to replace instead of deserialising them (SB3's meaning)
+        :param print_system_info: Print the saved and current system info
+        :param force_reset: Reset the env before the next ``learn`` (SB3's meaning)
+        :param kwargs: Attributes to change on the loaded model (SB3's meaning)
+        :raises ValueError: if the file was saved by another algorithm (e.g. DDPG or SAC) or lacks the state of the
+            discriminator its settings need
+        """
+        members, data = _peek_zip(path)
+        name = _describe_path(path)
+        if data is not None and not _is_goalgail_data(data):
+            raise ValueError(
+                f"{name} was saved by {_guess_algorithm(data)}, not GoalGAIL: it has no goalGAIL settings (mode, "
+                f"demo_batch_size, gail_weight, ...) and no discriminator; load it with that algorithm's class"
+            )
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        if model.discriminator is None:
+            if DISCRIMINATOR_MEMBER in members:
+                warnings.warn(
+                    f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2
+                )
+        elif DISCRIMINATOR_MEMBER in members:
+            model._set_discriminator_state(_read_discriminator_member(path, model.device), source=name)
+        elif "discriminator.pth" not in members and data is not None and data.get("mode") in ("goalgail", "gail"):
+            # (earlier layout: discriminator.pth, loaded by set_parameters; a model saved in mode "her" and loaded
+            # with a discriminator mode starts with a fresh discriminator)
+            raise ValueError(
+                f"{name} is a GoalGAIL model in mode {data.get('mode')!r} but holds no discriminator state "
+                f"(neither {DISCRIMINATOR_MEMBER} nor discriminator.pth): the file is incomplete"
+            )
+        return model
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """SB3's ``set_parameters`` that also takes the discriminator's state.
+
+        From a zip, the discriminator is restored from its member; in a dict (and in zips of the earlier layout),
+        the entries ``"discriminator"`` and ``"discriminator.optimizer"`` are taken out and loaded into the
+        discriminator, the rest goes to SB3 (``exact_match`` then checks the DDPG parts).
+
+        :param load_path_or_dict: A zip saved by :meth:`save`, or a dict of state dicts
+        :param exact_match: Require every DDPG part (and every discriminator parameter given) to be present
+        :param device: Device to load the tensors on
+        """
+        disc_state: dict[str, Any] = {}
+        if isinstance(load_path_or_dict, dict):
+            params = dict(load_path_or_dict)
+        else:
+            _, params, _ = load_from_zip_file(load_path_or_dict, device=device, load_data=False)
+            if DISCRIMINATOR_MEMBER in _peek_zip(load_path_or_dict, read_data=False)[0]:
+                disc_state = _read_discriminator_member(load_path_or_dict, get_device(device))
+        for key in _DISCRIMINATOR_STATE_NAMES:
+            if key in params:
+                disc_state[key] = params.pop(key)
+        super().set_parameters(params, exact_match=exact_match, device=device)
+        if disc_state:
+            self._set_discriminator_state(disc_state, strict=exact_match)
+
+    def load_replay_buffer(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        truncate_last_traj: bool = True,
+    ) -> None:
+        """SB3's ``load_replay_buffer``, refusing a buffer the mode cannot train from.
+
+        Every mode but ``"her"`` needs a :class:`DemoHerReplayBuffer` (it holds and relabels the demonstrations):
+        a plain ``HerReplayBuffer`` (saved by SB3's DDPG / SAC + HER) would make ``learn`` fail later. The buffer in
+        use is kept in that case.
+
+        :param path: The pickled replay buffer
+        :param truncate_last_traj: Close the last (unfinished) episode (SB3's meaning)
+        :raises ValueError: if the file's buffer is not a DemoHerReplayBuffer and the mode needs one
+        """
+        previous = self.replay_buffer
+        super().load_replay_buffer(path, truncate_last_traj=truncate_last_traj)
+        if self.mode != "her" and not isinstance(self.replay_buffer, DemoHerReplayBuffer):
+            found = type(self.replay_buffer).__name__
+            self.replay_buffer = previous
+            raise ValueError(
+                f"{_describe_path(path)} holds a {found}, but GoalGAIL mode={self.mode!r} needs a "
+                "DemoHerReplayBuffer (it holds and relabels the demonstrations): load the buffer saved by a GoalGAIL "
+                "model, or use mode='her'"
+            )
+
+
+# Names of the discriminator's state, as ``set_parameters`` dict entries and in the zip member.
+_DISCRIMINATOR_STATE_NAMES = ("discriminator", "discriminator.optimizer")
+# Not a ``.pth``: SB3's ``load_from_zip_file`` (hence DDPG.load) only reads those, and ignores this one.
+DISCRIMINATOR_MEMBER = "goalgail_discriminator.pt"
+# Saved attributes every GoalGAIL zip has and other algorithms' zips do not.
+_GOALGAIL_DATA_KEYS = ("mode", "demo_batch_size", "gail_weight")
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}: expected one of {choices}")
+
+
+def _check_int(name: str, value: Any, low: int, allow_none: bool = False) -> None:
+    """Raise ValueError unless ``value`` is an int >= ``low`` (or None where allowed)."""
+    if value is None and allow_none:
+        return
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < low:
+        raise ValueError(f"{name} must be an int >= {low}{' or None' if allow_none else ''}, got {value!r}")
+
+
+def _check_number(
+    name: str, value: Any, low: float, high: float | None = None, low_open: bool = False, high_open: bool = False
+) -> None:
+    """Raise ValueError unless ``value`` is a finite real number in the range (``low`` / ``high`` open or closed)."""
+    if high is None:
+        allowed = f"{'>' if low_open else '>='} {low:g}"
+    else:
+        allowed = f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    is_real = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    ok = is_real and math.isfinite(value) and (value > low if low_open else value >= low)
+    if ok and high is not None:
+        ok = value < high if high_open else value <= high
+    if not ok:
+        raise ValueError(f"{name} must be finite and {allowed}, got {value if is_real else repr(value)}")
+
+
+def _check_goal_observation_space(observation_space: spaces.Space) -> None:
+    if not isinstance(observation_space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(
+        observation_space.spaces
+    ):
+        raise ValueError(
+            "GoalGAIL needs a goal env: a Dict observation space with 'observation', 'achieved_goal' and "
+            f"'desired_goal', got {observation_space}"
+        )
+
+
+def _check_goal_env(env: VecEnv) -> None:
+    """Raise ValueError unless ``env`` is a goal env: Dict observations and a ``compute_reward`` method.
+
+    HER and the demonstrations' relabelling recompute rewards with ``compute_reward``; without it the first
+    gradient step (after ``learning_starts``) failed instead of the construction.
+    """
+    _check_goal_observation_space(env.observation_space)
+    if not env.has_attr("compute_reward"):
+        try:
+            spec = env.get_attr("spec", indices=[0])[0]
+        except Exception:  # only for the message
+            spec = None
+        which = f"the env {spec.id!r}" if getattr(spec, "id", None) else "the env"
+        raise ValueError(
+            f"GoalGAIL needs a goal env with compute_reward(achieved_goal, desired_goal, info) (HER and the "
+            f"demonstrations' relabelling recompute rewards with it): {which} has no compute_reward"
+        )
+
+
+def _describe_path(path: Any) -> str:
+    return os.fspath(path) if isinstance(path, (str, os.PathLike)) else f"the file object {path!r}"
+
+
+def _peek_zip(path: str | pathlib.Path | io.BufferedIOBase, read_data: bool = True) -> tuple[list[str], dict | None]:
+    """The member names of a model zip and its raw ``data`` JSON (not deserialised); ``([], None)`` if the file is
+    no zip (SB3's ``load`` then raises its own error)."""
+    file = open_path(path, "r", verbose=0, suffix="zip")
+    try:
+        with zipfile.ZipFile(file) as archive:
+            members = archive.namelist()
+            data = json.loads(archive.read("data")) if read_data and "data" in members else None
+    except zipfile.BadZipFile:
+        return [], None
+    finally:
+        if isinstance(path, (str, pathlib.Path)):
+            file.close()
+    return members, data
+
+
+def _read_discriminator_member(path: str | pathlib.Path | io.BufferedIOBase, device: th.device) -> dict[str, Any]:
+    file = open_path(path, "r", verbose=0, suffix="zip")
+    try:
+        with zipfile.ZipFile(file) as archive, archive.open(DISCRIMINATOR_MEMBER) as member:
+            return th.load(member, map_location=device, weights_only=True)
+    finally:
+        if isinstance(path, (str, pathlib.Path)):
+            file.close()
+
+
+def _is_goalgail_data(data: dict[str, Any]) -> bool:
+    return all(key in data for key in _GOALGAIL_DATA_KEYS)
+
+
+def _guess_algorithm(data: dict[str, Any]) -> str:
+    """Name the SB3 algorithm that most likely saved ``data`` (the zip stores no class name), for messages."""
+    policy = data.get("policy_class")
+    module = policy.get("__module__", "") if isinstance(policy, dict) else ""
+    if "ent_coef" in data:
+        guess = "SAC"
+    elif "policy_delay" in data:
+        delay_one = data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0
+        guess = "DDPG" if delay_one else "TD3"
+    elif "exploration_rate" in data:
+        guess = "DQN"
+    elif "gae_lambda" in data:
+        guess = "PPO" if "n_epochs" in data else "A2C"
+    else:
+        guess = "another algorithm"
+    return f"{guess} (policy from {module})" if module else guess

@@ -1,0 +1,245 @@
+"""goalGAIL inputs checked where they enter: constructor arguments, demo batch size, goal env, loading, buffer reset."""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from goalgail_helpers import CountingGoalEnv, counting_demos
+from gymnasium import spaces
+from stable_baselines3 import DDPG, SAC, HerReplayBuffer
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
+from sb3_goalgan.goalgail.goalgail import DISCRIMINATOR_MEMBER
+
+th.set_num_threads(1)
+EP_LEN = 5
+# Tiny networks and budgets on the counting goal env: the tests check where inputs are checked, not learning.
+TINY: dict[str, Any] = dict(
+    learning_starts=10,
+    batch_size=8,
+    demo_batch_size=4,
+    buffer_size=200,
+    policy_kwargs=dict(net_arch=[8]),
+    disc_net_arch=(8,),
+    device="cpu",
+    seed=0,
+)
+
+
+def _venv(n_envs: int = 1) -> DummyVecEnv:
+    return DummyVecEnv([lambda: CountingGoalEnv(EP_LEN) for _ in range(n_envs)])
+
+
+def _goalgail(venv: DummyVecEnv | None = None, **kwargs: Any) -> GoalGAIL:
+    return GoalGAIL("MultiInputPolicy", venv or _venv(), demonstrations=counting_demos(), **{**TINY, **kwargs})
+
+
+class NoComputeRewardEnv(gym.Env):
+    """Dict observations with the goal keys, but no ``compute_reward``: not a goal env for HER."""
+
+    def __init__(self) -> None:
+        box = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
+        self.observation_space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.t = 0
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {key: np.zeros(2) for key in ("observation", "achieved_goal", "desired_goal")}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # type: ignore[override]
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action: np.ndarray):  # type: ignore[override]
+        self.t += 1
+        return self._obs(), -1.0, False, self.t >= EP_LEN, {}
+
+
+# ---------------------------------------------------------------------------------------------- 1. numeric arguments
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("gail_weight", math.nan, "gail_weight must be finite and >= 0, got nan"),
+        ("gail_weight", -0.5, "gail_weight must be finite and >= 0, got -0.5"),
+        ("gail_weight", 1.5, "gail_weight must be finite and in [0, 1], got 1.5"),  # with "mix" below
+        ("gail_weight_decay", 1.5, "gail_weight_decay must be finite and in (0, 1], got 1.5"),
+        ("gail_weight_decay", 0.0, "gail_weight_decay must be finite and in (0, 1], got 0.0"),
+        ("gail_reward_scale", -0.1, "gail_reward_scale must be finite and >= 0, got -0.1"),
+        ("gail_reward_scale", math.inf, "gail_reward_scale must be finite and >= 0, got inf"),
+        ("gail_reward_clip", math.nan, "gail_reward_clip must be finite and > 0, got nan"),
+        ("bc_weight", -1.0, "bc_weight must be finite and >= 0, got -1.0"),
+        ("disc_grad_penalty", -10.0, "disc_grad_penalty must be finite and >= 0, got -10.0"),
+        ("disc_learning_rate", 0.0, "disc_learning_rate must be finite and > 0, got 0.0"),
+        ("gail_weight_anneal_epochs", 0, "gail_weight_anneal_epochs must be an int >= 1, got 0"),
+        ("demo_batch_size", 2.5, "demo_batch_size must be an int >= 0, got 2.5"),
+        ("n_disc_updates", 1.5, "n_disc_updates must be an int >= 0, got 1.5"),
+        ("disc_net_arch", (8, 0), "disc_net_arch[1] must be an int >= 1, got 0"),
+    ],
+)
+def test_bad_goalgail_argument_raises_at_construction(name: str, value: Any, message: str) -> None:
+    extra = dict(gail_reward_combine="mix") if message.endswith("in [0, 1], got 1.5") else {}
+    with pytest.raises(ValueError) as info:
+        _goalgail(**{name: value, **extra})
+    assert str(info.value) == message
+
+
+def test_callable_schedule_returning_nan_raises() -> None:
+    model = _goalgail(gail_weight_schedule=lambda epoch: math.nan)
+    with pytest.raises(ValueError, match="gail_weight_schedule returned nan for epoch 0"):
+        model.current_gail_weight()
+
+
+# ---------------------------------------------------------------------------------- 2. demo batch larger than demos
+def test_demo_batch_size_larger_than_the_demonstrations_warns() -> None:
+    demos = counting_demos()  # 3 episodes x 4 transitions
+    with pytest.warns(UserWarning, match="demo_batch_size=50 is larger than the 12 demonstration transitions"):
+        model = _goalgail(demo_batch_size=50)
+    assert model.replay_buffer.n_demo_samples == 50 and demos.n_transitions == 12
+    with pytest.warns(UserWarning, match=r"expert batch \(30 transitions.*larger than the 12 demonstration"):
+        _goalgail(demo_batch_size=4, disc_batch_size=30)
+
+
+# ------------------------------------------------------------------------------------- 3. env without compute_reward
+@pytest.mark.parametrize("where", ["constructor", "set_env", "load"])
+def test_env_without_compute_reward_raises(where: str, tmp_path) -> None:
+    bad = DummyVecEnv([NoComputeRewardEnv])
+    with pytest.raises(ValueError, match=r"needs a goal env with compute_reward\(achieved_goal, desired_goal, info\)"):
+        if where == "constructor":
+            _goalgail(bad)
+        else:
+            model = _goalgail()
+            if where == "set_env":
+                model.set_env(bad)
+            else:
+                model.save(tmp_path / "goalgail.zip")
+                GoalGAIL.load(tmp_path / "goalgail.zip", env=bad, device="cpu")
+
+
+# --------------------------------------------------------------------------------------------------------- 4. loading
+@pytest.mark.parametrize("algo", [DDPG, SAC])
+def test_load_of_another_algorithms_zip_names_the_file_and_the_algorithm(algo: type, tmp_path) -> None:
+    venv = _venv()
+    path = tmp_path / f"{algo.__name__.lower()}.zip"
+    algo("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, policy_kwargs=dict(net_arch=[8])).save(path)
+    with pytest.raises(ValueError) as info:
+        GoalGAIL.load(path, env=venv, device="cpu")
+    assert f"{path} was saved by {algo.__name__} (policy from stable_baselines3." in str(info.value)
+    assert "not GoalGAIL" in str(info.value)
+
+
+def _old_layout(path, old_path) -> None:
+    """Rewrite a GoalGAIL zip in the earlier layout: the discriminator as ``discriminator(.optimizer).pth``."""
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(old_path, "w") as dst:
+        for name in src.namelist():
+            if name != DISCRIMINATOR_MEMBER:
+                dst.writestr(name, src.read(name))
+        with src.open(DISCRIMINATOR_MEMBER) as member:
+            state = th.load(member, weights_only=True)
+        for key, value in state.items():
+            with dst.open(f"{key}.pth", "w") as out:
+                th.save(value, out)
+
+
+def test_ddpg_loads_a_goalgail_zip_and_goalgail_round_trips(tmp_path) -> None:
+    venv = _venv()
+    model = _goalgail(venv).learn(30)
+    path = tmp_path / "goalgail.zip"
+    model.save(path)
+    obs = venv.reset()
+    ddpg = DDPG.load(path, env=venv, device="cpu")  # raised KeyError: 'policy.optimizer'
+    np.testing.assert_array_equal(ddpg.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    old_path = tmp_path / "goalgail_old_layout.zip"
+    _old_layout(path, old_path)
+    agent, expert = model.replay_buffer.sample_discriminator(8, 8)
+    for source in (path, old_path):
+        loaded = GoalGAIL.load(source, env=venv, device="cpu")
+        for batch in (agent, expert):
+            with th.no_grad():
+                expected = model.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+                got = loaded.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+            assert th.equal(expected, got)
+        saved, restored = model.discriminator.optimizer.state_dict(), loaded.discriminator.optimizer.state_dict()
+        assert saved["state"].keys() == restored["state"].keys() and len(saved["state"]) > 0
+        for key in saved["state"]:
+            assert th.equal(saved["state"][key]["exp_avg"], restored["state"][key]["exp_avg"])
+        for key, value in model.critic.optimizer.state_dict()["state"].items():
+            assert th.equal(value["exp_avg"], loaded.critic.optimizer.state_dict()["state"][key]["exp_avg"])
+        assert loaded.replay_buffer.n_demo_samples == 4
+
+
+def test_load_replay_buffer_of_a_plain_her_buffer_raises(tmp_path) -> None:
+    venv = _venv()
+    ddpg = DDPG("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, learning_starts=10, batch_size=8,
+                buffer_size=200, policy_kwargs=dict(net_arch=[8]), device="cpu").learn(12)
+    path = tmp_path / "her_buffer.pkl"
+    ddpg.save_replay_buffer(path)
+    model = _goalgail(venv)
+    own_buffer = model.replay_buffer
+    with pytest.raises(ValueError) as info:
+        model.load_replay_buffer(path)
+    assert f"{path} holds a HerReplayBuffer" in str(info.value) and "DemoHerReplayBuffer" in str(info.value)
+    assert model.replay_buffer is own_buffer
+
+
+# --------------------------------------------------------------------------------------------- 5. buffer reset + add
+def _transitions(n_episodes: int, n_envs: int, first_id: int) -> list[tuple]:
+    """``n_episodes`` episodes per env of CountingGoalEnv as ``add`` arguments (env i uses ids first_id + 100 i)."""
+    venv = _venv(n_envs)
+    for i, env in enumerate(venv.envs):
+        env.unwrapped.episode_id = first_id + 100 * i - 1  # type: ignore[attr-defined]
+    obs, rows = venv.reset(), []
+    for _ in range(n_episodes * EP_LEN):
+        actions = np.random.uniform(-1, 1, size=(n_envs, 2)).astype(np.float32)
+        new_obs, rewards, dones, infos = venv.step(actions)
+        next_obs = {key: value.copy() for key, value in new_obs.items()}
+        for i, done in enumerate(dones):
+            if done:
+                for key in next_obs:
+                    next_obs[key][i] = infos[i]["terminal_observation"][key]
+        rows.append((obs, next_obs, actions, rewards, dones, infos))
+        obs = new_obs
+    return rows
+
+
+def _buffer(buffer_class: type, strategy: str) -> HerReplayBuffer:
+    venv = _venv(2)
+    # 40 transitions: 20 rows per env
+    return buffer_class(
+        40, venv.observation_space, venv.action_space, env=venv, n_envs=2, device="cpu",
+        goal_selection_strategy=strategy,
+    )
+
+
+@pytest.mark.parametrize("strategy", ["future", "final", "episode"])
+def test_reset_then_add_samples_like_a_fresh_buffer(strategy: str) -> None:
+    np.random.seed(0)
+    # Before the reset the buffer wraps around (35 steps in 20 rows); after it, 10 steps leave old rows behind.
+    old, new = _transitions(7, 2, first_id=0), _transitions(2, 2, first_id=50)
+    reused = _buffer(DemoHerReplayBuffer, strategy)
+    for row in old:
+        reused.add(*row)
+    reused.sample(16)  # fills the cache of sampleable rows
+    reused.reset()
+    fresh, sb3 = _buffer(DemoHerReplayBuffer, strategy), _buffer(HerReplayBuffer, strategy)
+    for buffer in (reused, fresh, sb3):
+        for row in new:
+            buffer.add(*row)
+    for seed in range(3):
+        batches = []
+        for buffer in (reused, fresh, sb3):
+            np.random.seed(seed)
+            batches.append(buffer.sample(32))
+        for other in batches[1:]:
+            for key in other.observations:
+                assert th.equal(batches[0].observations[key], other.observations[key]), (seed, key)
+                assert th.equal(batches[0].next_observations[key], other.next_observations[key]), (seed, key)
+            for name in ("actions", "rewards", "dones"):
+                assert th.equal(getattr(batches[0], name), getattr(other, name)), (seed, name)
