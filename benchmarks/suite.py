@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from sb3_goalgan.checkpoint import CheckpointError, atomic_write_json, read_json
+from sb3_goalgan.common.stats import bootstrap_ci
 from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -469,19 +470,6 @@ def read_csv(path: str) -> list[dict[str, Any]]:
     return read_results(path)
 
 
-def bootstrap_ci(
-    values: Sequence[float], n_boot: int = 10_000, level: float = 0.95, seed: int = 0
-) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean."""
-    values = np.asarray(values, dtype=np.float64)
-    if len(values) == 1:
-        return float(values[0]), float(values[0])
-    rng = np.random.default_rng(seed)
-    means = values[rng.integers(len(values), size=(n_boot, len(values)))].mean(axis=1)
-    alpha = (1.0 - level) / 2
-    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
-
-
 def final_values(rows: Iterable[dict[str, Any]], metric: str) -> dict[tuple[str, str], dict[str, tuple[int, float]]]:
     """``{(env, method): {seed: (env_steps, value)}}`` at each seed's last step."""
     out: dict[tuple[str, str], dict[str, tuple[int, float]]] = defaultdict(dict)
@@ -540,7 +528,7 @@ def aggregate(suite: Suite, suite_dir: str, plots: bool = True) -> list[dict[str
 
         for env in sorted({r["env"] for r in rows}):
             out = os.path.join(suite_dir, env.replace("/", "-") + ".png")
-            plot_curves(rows, metric=suite.metric, env=env, out=out, band="sem",
+            plot_curves(rows, metric=suite.metric, env=env, out=out, band="ci95",
                         title=f"{suite.name}: {suite.metric} on {env}")
     print(f"wrote {suite_dir}/results.csv ({len(rows)} rows), results.md" + (", plots" if plots else ""))
     return rows

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
+from sb3_goalgan.common.stats import bootstrap_ci
 from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD
 from sb3_goalgan.goals.base import GoalAdapter
 from sb3_goalgan.goals.coverage import CoverageResult, read_results
@@ -176,11 +177,14 @@ def _mean_band(curves: list[tuple[np.ndarray, np.ndarray]], band: str) -> tuple[
     mean = ys.mean(axis=0)
     if band == "minmax":
         return grid, mean, ys.min(axis=0), ys.max(axis=0)
+    if band == "ci95":
+        low, high = bootstrap_ci(ys)
+        return grid, mean, low, high
     spread = ys.std(axis=0, ddof=1)
     if band == "sem":
         spread = spread / np.sqrt(len(curves))
     elif band != "std":
-        raise ValueError(f"band must be 'std', 'sem' or 'minmax', got {band!r}")
+        raise ValueError(f"band must be 'std', 'sem', 'ci95' or 'minmax', got {band!r}")
     return grid, mean, mean - spread, mean + spread
 
 
@@ -202,7 +206,8 @@ def plot_curves(
     :param ax: axis to draw on; ``None`` for a new figure
     :param env: keep only this env's rows; ``None`` keeps all (lines are then named ``method (env)`` if several)
     :param reference: horizontal reference levels, ``{name: value}`` (e.g. the paper's final coverage)
-    :param band: ``"std"`` (default), ``"sem"`` (standard error) or ``"minmax"`` over seeds
+    :param band: ``"std"`` (default), ``"sem"`` (standard error), ``"ci95"`` (95% percentile bootstrap interval of
+        the mean, :func:`sb3_goalgan.common.stats.bootstrap_ci`) or ``"minmax"`` over seeds
     :param title: axis title; ``None`` for a default
     :return: the figure (``fig.axes[0]`` is the plot)
     """
@@ -259,7 +264,8 @@ def plot_curves(
         if len(envs) == 1 and envs[0]:
             title += f" on {envs[0]}"
     ax.set_title(title)
-    band_name = {"std": "mean ± 1 std", "sem": "mean ± 1 s.e.m.", "minmax": "mean, min-max"}[band]
+    band_name = {"std": "mean ± 1 std", "sem": "mean ± 1 s.e.m.", "ci95": "mean, 95% bootstrap CI",
+                 "minmax": "mean, min-max"}[band]
     ax.legend(
         handles=ax.get_legend_handles_labels()[0] + handles,
         title=f"{band_name} over seeds",

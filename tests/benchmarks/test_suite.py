@@ -10,6 +10,8 @@ import sys
 import numpy as np
 import pytest
 
+from sb3_goalgan.common.stats import bootstrap_ci
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -107,7 +109,7 @@ def test_aggregate_known_logs(suite, tmp_path):
     assert final[("E-v0", "goalgan")] == {"0": (2000, 0.8), "1": (2001, 0.9), "2": (2002, 1.0)}
     table = open(os.path.join(suite_dir, "results.md")).read()
     assert "| E-v0 | goalgan | 3 | 2,001 | 0.900 |" in table and "| E-v0 | uniform | 3 | 2,001 | 0.300 |" in table
-    lo, hi = suite.bootstrap_ci(finals["goalgan"])
+    lo, hi = bootstrap_ci(finals["goalgan"])
     assert 0.8 <= lo < 0.9 < hi <= 1.0 and f"[{lo:.3f}, {hi:.3f}]" in table
     assert os.path.exists(os.path.join(suite_dir, "E-v0.png"))
 

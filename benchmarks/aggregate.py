@@ -1,0 +1,186 @@
+"""Aggregate over seeds: mean and 95% bootstrap interval of a metric at each evaluation step, and of the env steps
+to reach a threshold (a seed that never gets there is *censored*: counted at its last step, flagged, never dropped).
+
+Reads every per-job CSV (``method,env,seed,env_steps,<metric>``, named ``<suite>__<env>__<method>__s<seed>.csv``)
+in a results folder and writes ``aggregate.md`` (one table per suite and env) and ``aggregate.json`` there. Seeds
+are compared at common steps only: each seed's curve is interpolated linearly between its evaluations onto a grid
+of multiples of ``--every`` up to the last step every seed of the group has reached.
+
+::
+
+    python benchmarks/aggregate.py benchmarks/results/goalgan --metric coverage --every 50000 --thresholds 0.9 0.95
+    python benchmarks/aggregate.py benchmarks/results/goalgail --metric success_rate --every 10000 --thresholds 0.6
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import os
+import re
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sb3_goalgan.checkpoint import atomic_write_json, atomic_write_text
+from sb3_goalgan.common.stats import bootstrap_ci
+
+#: ``<suite>__<env>__<method>__s<seed>.csv``: the fields never contain a double underscore.
+_JOB = re.compile(r"^(?P<suite>.+?)__(?P<env>.+?)__(?P<method>.+?)__s(?P<seed>\d+)\.csv$")
+
+
+@dataclass
+class Group:
+    """One (suite, env, method): a curve per seed."""
+
+    suite: str
+    env: str
+    method: str
+    curves: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def seeds(self) -> list[int]:
+        return sorted(self.curves)
+
+    @property
+    def common_end(self) -> int:
+        """The last env step every seed has reached."""
+        return int(min(steps[-1] for steps, _ in self.curves.values()))
+
+    def on_grid(self, grid: np.ndarray) -> np.ndarray:
+        """``(n_seeds, len(grid))``: each seed's metric interpolated between its evaluations."""
+        return np.stack([np.interp(grid, steps, values) for steps, values in
+                         (self.curves[s] for s in self.seeds)])
+
+    def steps_to(self, threshold: float) -> list[tuple[int, bool]]:
+        """Per seed: ``(env steps of the first evaluation >= threshold, False)`` or ``(last step, True)`` if it
+        never got there (censored)."""
+        out = []
+        for seed in self.seeds:
+            steps, values = self.curves[seed]
+            hit = np.flatnonzero(values >= threshold)
+            out.append((int(steps[hit[0]]), False) if len(hit) else (int(steps[-1]), True))
+        return out
+
+
+def load_groups(folder: str, metric: str) -> dict[tuple[str, str, str], Group]:
+    """Every per-job CSV of ``folder``, grouped by (suite, env, method)."""
+    groups: dict[tuple[str, str, str], Group] = {}
+    for path in sorted(glob.glob(os.path.join(folder, "*__s*.csv"))):
+        match = _JOB.match(os.path.basename(path))
+        if match is None:
+            continue
+        with open(path, newline="") as f:
+            rows = [(int(float(r["env_steps"])), float(r[metric])) for r in csv.DictReader(f)]
+        if not rows:
+            continue
+        rows.sort()
+        key = (match["suite"], match["env"], match["method"])
+        group = groups.setdefault(key, Group(*key))
+        group.curves[int(match["seed"])] = (np.array([s for s, _ in rows], dtype=np.float64),
+                                            np.array([v for _, v in rows], dtype=np.float64))
+    return groups
+
+
+def _interval(values: np.ndarray) -> dict[str, Any]:
+    low, high = bootstrap_ci(values)
+    return {"mean": float(np.mean(values)), "ci95": [float(low), float(high)], "per_seed": values.tolist()}
+
+
+def summarize_group(group: Group, every: int, thresholds: Sequence[float]) -> dict[str, Any]:
+    """The aggregate of one group (JSON-ready)."""
+    end = group.common_end
+    grid = np.arange(0, end + 1, every, dtype=np.float64)
+    if grid[-1] != end:
+        grid = np.append(grid, end)
+    values = group.on_grid(grid)
+    low, high = bootstrap_ci(values)
+    out: dict[str, Any] = {
+        "suite": group.suite, "env": group.env, "method": group.method, "seeds": group.seeds,
+        "common_end": end,
+        "curve": {"env_steps": grid.astype(int).tolist(), "mean": values.mean(axis=0).tolist(),
+                  "ci95_low": np.atleast_1d(low).tolist(), "ci95_high": np.atleast_1d(high).tolist()},
+        "at_common_end": _interval(values[:, -1]),
+        "best": _interval(np.array([group.curves[s][1].max() for s in group.seeds])),
+        "steps_to": {},
+    }
+    for threshold in thresholds:
+        hits = group.steps_to(threshold)
+        steps = np.array([s for s, _ in hits], dtype=np.float64)
+        out["steps_to"][str(threshold)] = {**_interval(steps), "censored": [c for _, c in hits],
+                                          "n_censored": int(sum(c for _, c in hits))}
+    return out
+
+
+def _k(steps: float) -> str:
+    return f"{steps / 1000:.0f}k"
+
+
+def _ci(entry: dict[str, Any], fmt: Any) -> str:
+    """``[low, high]``, or ``[-]`` for one seed (nothing to resample)."""
+    return "[-]" if len(entry["per_seed"]) == 1 else f"[{fmt(entry['ci95'][0])}, {fmt(entry['ci95'][1])}]"
+
+
+def _steps_cell(entry: dict[str, Any]) -> str:
+    seeds = ", ".join(_k(s) + ("+" if c else "") for s, c in zip(entry["per_seed"], entry["censored"]))
+    prefix = ">= " if entry["n_censored"] else ""
+    return f"{prefix}{_k(entry['mean'])} {_ci(entry, _k)} ({seeds})"
+
+
+def markdown(summaries: Sequence[dict[str, Any]], metric: str, thresholds: Sequence[float]) -> str:
+    """One table per (suite, env): a row per method."""
+    by_env: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for s in summaries:
+        by_env[(s["suite"], s["env"])].append(s)
+    lines = []
+    for (suite, env), rows in sorted(by_env.items()):
+        lines += [f"### {suite} / {env}", "",
+                  f"| method | seeds | common end | {metric} there: mean [95% CI] | best: mean [95% CI] | "
+                  + " | ".join(f"env steps to {t}: mean [95% CI] (per seed)" for t in thresholds) + " |",
+                  "|---|---|---|---|---|" + "---|" * len(thresholds)]
+        for s in sorted(rows, key=lambda r: r["method"]):
+            at, best = s["at_common_end"], s["best"]
+            cells = [s["method"], str(len(s["seeds"])), _k(s["common_end"]),
+                     f"{at['mean']:.3f} {_ci(at, '{:.3f}'.format)}", f"{best['mean']:.3f} {_ci(best, '{:.3f}'.format)}"]
+            cells += [_steps_cell(s["steps_to"][str(t)]) for t in thresholds]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    lines.append("Intervals: percentile bootstrap of the mean over seeds (10,000 resamples); one seed gives no "
+                 "interval (`[-]`). `+`: the seed never reached the threshold (censored at its last "
+                 "step, so the mean is a lower bound, shown `>=`). Curves are compared at common steps only "
+                 "(linear interpolation between evaluations).")
+    return "\n".join(lines) + "\n"
+
+
+def separated(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two aggregates' 95% intervals do not overlap (the README's rule for claiming "A beats B")."""
+    return a["ci95"][1] < b["ci95"][0] or b["ci95"][1] < a["ci95"][0]
+
+
+def aggregate(folder: str, metric: str, every: int, thresholds: Sequence[float]) -> list[dict[str, Any]]:
+    """Write ``aggregate.md`` and ``aggregate.json`` of every job in ``folder``; returns the summaries."""
+    summaries = [summarize_group(g, every, thresholds) for _, g in sorted(load_groups(folder, metric).items())]
+    header = (f"Generated by `python benchmarks/aggregate.py {os.path.relpath(folder)} --metric {metric} "
+              f"--every {every} --thresholds {' '.join(map(str, thresholds))}` from the per-job CSVs here.\n\n")
+    atomic_write_text(os.path.join(folder, "aggregate.md"), header + markdown(summaries, metric, thresholds))
+    atomic_write_json(os.path.join(folder, "aggregate.json"), summaries, indent=1)
+    return summaries
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder")
+    parser.add_argument("--metric", default="coverage")
+    parser.add_argument("--every", type=int, default=50_000, help="grid of the mean curves (env steps)")
+    parser.add_argument("--thresholds", type=float, nargs="+", default=[0.9, 0.95])
+    args = parser.parse_args()
+    summaries = aggregate(args.folder, args.metric, args.every, args.thresholds)
+    print(f"wrote {args.folder}/aggregate.md and aggregate.json ({len(summaries)} groups)")
+
+
+if __name__ == "__main__":
+    main()

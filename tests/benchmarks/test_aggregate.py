@@ -1,0 +1,74 @@
+"""benchmarks/aggregate.py on hand-made CSVs: common-step interpolation, bootstrap intervals, censored seeds."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from sb3_goalgan.common.stats import bootstrap_ci
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+@pytest.fixture(scope="module")
+def agg():
+    spec = importlib.util.spec_from_file_location("aggregate", os.path.join(ROOT, "benchmarks", "aggregate.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["aggregate"] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    yield module
+    sys.modules.pop("aggregate", None)
+
+
+def _write(folder, suite, method, seed, rows):
+    path = folder / f"{suite}__PointMaze_UMaze-v3__{method}__s{seed}.csv"
+    path.write_text("method,env,seed,env_steps,coverage\n"
+                    + "".join(f"{method},PointMaze_UMaze-v3,{seed},{s},{c}\n" for s, c in rows))
+
+
+def test_aggregate_interpolates_censors_and_writes_tables(agg, tmp_path):
+    # Seeds evaluated at different steps (a curriculum's labelling rollouts shift them); seed 2 stops earlier.
+    _write(tmp_path, "umaze_sac_neg", "goalgan", 0, [(0, 0.2), (1000, 0.6), (2100, 0.96), (3000, 0.97)])
+    _write(tmp_path, "umaze_sac_neg", "goalgan", 1, [(0, 0.2), (900, 0.5), (2000, 0.8), (3000, 0.85)])
+    _write(tmp_path, "umaze_sac_neg", "goalgan", 2, [(0, 0.3), (1000, 0.9), (2500, 1.0)])
+    _write(tmp_path, "umaze_sac_neg", "uniform", 0, [(0, 0.2), (1000, 0.9), (2000, 1.0)])
+    (tmp_path / "umaze_sac_neg__PointMaze_UMaze-v3.png").write_text("not a job")  # ignored
+    summaries = agg.aggregate(str(tmp_path), "coverage", every=1000, thresholds=[0.9, 0.95])
+    goalgan, uniform = summaries
+    assert (goalgan["method"], goalgan["seeds"], goalgan["common_end"]) == ("goalgan", [0, 1, 2], 2500)
+    curve = goalgan["curve"]
+    assert curve["env_steps"] == [0, 1000, 2000, 2500]
+    # At 2000: seed 0 interpolated between 1000 (0.6) and 2100 (0.96), seed 1 exact, seed 2 between 1000 and 2500.
+    at_2000 = [0.6 + (0.96 - 0.6) * 1000 / 1100, 0.8, 0.9 + 0.1 * 1000 / 1500]
+    assert curve["mean"][2] == pytest.approx(np.mean(at_2000))
+    lo, hi = bootstrap_ci(at_2000)
+    assert (curve["ci95_low"][2], curve["ci95_high"][2]) == pytest.approx((lo, hi))
+    to_95 = goalgan["steps_to"]["0.95"]
+    # Seed 1 never reaches 0.95: censored at its last step, kept in the mean as a lower bound.
+    assert to_95["per_seed"] == [2100, 3000, 2500] and to_95["censored"] == [False, True, False]
+    assert to_95["n_censored"] == 1 and to_95["mean"] == pytest.approx(2533.333, abs=1e-2)
+    assert goalgan["steps_to"]["0.9"]["per_seed"] == [2100, 3000, 1000]
+    assert uniform["seeds"] == [0] and uniform["at_common_end"]["ci95"] == [1.0, 1.0]
+
+    table = (tmp_path / "aggregate.md").read_text()
+    assert "### umaze_sac_neg / PointMaze_UMaze-v3" in table
+    assert "| goalgan | 3 | 2k |" in table and ">= 3k" in table and "3k+" in table
+    assert "| uniform | 1 | 2k | 1.000 [-] |" in table
+    assert json.loads((tmp_path / "aggregate.json").read_text())[0]["steps_to"]["0.95"]["n_censored"] == 1
+
+    assert agg.separated({"ci95": [0.1, 0.2]}, {"ci95": [0.3, 0.4]})
+    assert not agg.separated({"ci95": [0.1, 0.35]}, {"ci95": [0.3, 0.4]})
+
+
+def test_bootstrap_ci_per_column_and_errors():
+    values = np.array([[0.0, 1.0], [1.0, 1.0], [0.5, 1.0]])
+    low, high = bootstrap_ci(values)
+    assert low.shape == high.shape == (2,) and low[0] < 0.5 < high[0] and low[1] == high[1] == 1.0
+    assert bootstrap_ci([0.7]) == (0.7, 0.7)
+    with pytest.raises(ValueError, match="shape"):
+        bootstrap_ci(np.zeros((2, 2, 2)))
