@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_goalgan.checkpoint import atomic_write_json, atomic_write_text
+from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
 from sb3_goalgan.common.stats import bootstrap_ci
 
 #: ``<suite>__<env>__<method>__s<seed>.csv``: the fields never contain a double underscore.

@@ -58,7 +58,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint, atomic_write_json, atomic_write_text
+from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
 from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
 from sb3_goalgan.demos.record import record_demonstrations

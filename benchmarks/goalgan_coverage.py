@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint, atomic_write_json, read_json
+from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json
 from sb3_goalgan.goalgan.callback import METHODS
 from sb3_goalgan.goalgan.experiment import run_curriculum
 
@@ -126,7 +127,7 @@ def run_job(
     if os.path.exists(json_path):
         try:
             done_steps = read_json(json_path)["env_steps"]
-        except (CheckpointError, KeyError, TypeError) as exc:
+        except (DamagedFileError, KeyError, TypeError) as exc:
             # Written atomically, so only a damaged disk or a hand edit gets here: the job reruns (or resumes).
             print(f"warning: {name}: its summary is unreadable ({exc!r}); running the job again", file=sys.stderr)
             os.remove(json_path)

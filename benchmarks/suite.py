@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_goalgan.checkpoint import CheckpointError, atomic_write_json, read_json
+from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json
 from sb3_goalgan.common.stats import bootstrap_ci
 from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
 
@@ -235,9 +235,9 @@ def _read_record(path: str) -> dict[str, Any] | None:
     try:
         record = read_json(path)
         if not isinstance(record, dict):
-            raise CheckpointError(f"{path}: not a JSON object")
+            raise DamagedFileError(f"{path}: not a JSON object")
         return record
-    except (CheckpointError, OSError) as exc:
+    except (DamagedFileError, OSError) as exc:
         print(f"warning: damaged job record ({exc}); the job will run again", file=sys.stderr, flush=True)
         return None
 

@@ -8,8 +8,8 @@ their place; the previous snapshot is kept until the next one is complete. At lo
 manifest matches its files (and whose loaded parts agree with the manifest's counts) is used; a damaged one is
 reported, naming the file and what is wrong, and the previous one is tried.
 
-Results files (CSV, JSON) that a job rewrites are written the same way (:func:`atomic_write_text`): a reader sees
-the old file or the new one.
+Results files (CSV, JSON) that a job rewrites are written the same way
+(:func:`sb3_goalgan.common.io.atomic_write_text`): a reader sees the old file or the new one.
 
 Used by the benchmark runners (``benchmarks/goalgail_fetch.py``, ``benchmarks/goalgan_coverage.py`` through
 :func:`sb3_goalgan.goalgan.experiment.run_curriculum`), whose 200k-1M env-step jobs outlast one session.
@@ -32,6 +32,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from sb3_goalgan.common.io import DamagedFileError, fsync_dir, read_json
+
 MANIFEST = "manifest.json"
 FORMAT = 1
 _SNAPSHOT = re.compile(r"^ckpt-(\d{6,})$")
@@ -41,40 +43,11 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be restored: the message names the folder, the file and what is wrong."""
 
 
-# -- atomic files ---------------------------------------------------------------------------------------------------
-def _fsync_dir(path: str) -> None:
-    fd = os.open(path, os.O_RDONLY)
+def _read_manifest(path: str) -> Any:
     try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_text(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` so that a kill at any moment leaves the old file or the new one, whole."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
-    with open(tmp, "w", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(folder)
-
-
-def atomic_write_json(path: str, obj: Any, **dump_kwargs: Any) -> None:
-    """:func:`atomic_write_text` of ``json.dumps(obj)``."""
-    atomic_write_text(path, json.dumps(obj, **dump_kwargs))
-
-
-def read_json(path: str) -> Any:
-    """The JSON in ``path``; a truncated or garbled file raises :class:`CheckpointError` naming it."""
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{path}: not valid JSON ({exc})") from exc
+        return read_json(path)
+    except DamagedFileError as exc:
+        raise CheckpointError(str(exc)) from exc
 
 
 def _digest(path: str) -> tuple[int, str]:
@@ -95,6 +68,12 @@ def _to_json(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"checkpoint meta: {type(value).__name__} is not JSON-serialisable")
+
+
+def _normalizer_count(venv: VecNormalize) -> float:
+    """Observations seen by a VecNormalize's statistics (the first key's, for Dict observations)."""
+    rms = venv.obs_rms
+    return float(next(iter(rms.values())).count if isinstance(rms, dict) else rms.count)
 
 
 def _pid_alive(pid: int) -> bool:
@@ -148,7 +127,7 @@ class TrainingCheckpoint:
         manifest_path = os.path.join(path, MANIFEST)
         if not os.path.exists(manifest_path):
             raise CheckpointError(f"{path}: no {MANIFEST} (an incomplete snapshot)")
-        manifest = read_json(manifest_path)
+        manifest = _read_manifest(manifest_path)
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or not isinstance(
                 manifest.get("files"), dict):
             raise CheckpointError(f"{manifest_path}: not a format-{FORMAT} checkpoint manifest")
@@ -190,12 +169,14 @@ class TrainingCheckpoint:
         return dict(self._verified[1]["meta"])
 
     # -- saving -----------------------------------------------------------------------------------------------------
-    def _collect_garbage(self) -> None:
-        """Drop snapshots older than the ``keep`` newest, and staging folders of writers that are gone."""
-        for _, path in self._snapshots()[self.keep:]:
+    def _collect_garbage(self, anchor: str) -> None:
+        """Keep ``anchor`` (the snapshot just saved or loaded), anything newer and the ``keep - 1`` snapshots just
+        before it; drop older ones, and the staging / trash folders of writers that are gone (killed midway)."""
+        older = [path for _, path in self._snapshots() if path < anchor]
+        for path in older[self.keep - 1:]:
             self._remove_tree(path)
         for name in os.listdir(self.folder):
-            match = re.match(r"^\.staging-(\d+)-", name)
+            match = re.match(r"^\.(?:staging|trash)-(\d+)-", name)
             if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
                 shutil.rmtree(os.path.join(self.folder, name), ignore_errors=True)
 
@@ -224,6 +205,7 @@ class TrainingCheckpoint:
                 model.replay_buffer.full))
         if isinstance(venv, VecNormalize):
             venv.save(os.path.join(staging, "vecnormalize.pkl"))
+            counts["vecnormalize_count"] = _normalizer_count(venv)
         if callback is not None:
             callback.save(os.path.join(staging, "callback.pt"))
         th.save(dict(torch=th.get_rng_state(), numpy=np.random.get_state(), python=random.getstate()),
@@ -237,12 +219,12 @@ class TrainingCheckpoint:
             json.dump(manifest, f, default=_to_json)
             f.flush()
             os.fsync(f.fileno())
-        _fsync_dir(staging)
+        fsync_dir(staging)
         final = os.path.join(self.folder, f"ckpt-{number:06d}")
         os.rename(staging, final)  # the commit point
-        _fsync_dir(self.folder)
+        fsync_dir(self.folder)
         self._verified = (final, manifest)
-        self._collect_garbage()
+        self._collect_garbage(final)
         return final
 
     # -- loading ----------------------------------------------------------------------------------------------------
@@ -255,10 +237,13 @@ class TrainingCheckpoint:
                 raise CheckpointError(f"{path}: no {name}, which this job needs")
             return os.path.join(path, name)
 
+        counts = manifest["counts"]
         if isinstance(venv, VecNormalize):
             venv = VecNormalize.load(need("vecnormalize.pkl"), venv.venv)
+            if _normalizer_count(venv) != counts.get("vecnormalize_count"):
+                raise CheckpointError(f"{path}/vecnormalize.pkl: statistics of {_normalizer_count(venv)} observations, "
+                                      f"the manifest says {counts.get('vecnormalize_count')}")
         model = model_class.load(need("model.zip"), env=venv, **{"device": "cpu", **load_kwargs})
-        counts = manifest["counts"]
         if int(model.num_timesteps) != counts["num_timesteps"]:
             raise CheckpointError(f"{path}/model.zip: {model.num_timesteps} env steps, the manifest says "
                                   f"{counts['num_timesteps']}")
@@ -295,6 +280,7 @@ class TrainingCheckpoint:
             np.random.set_state(rng["numpy"])
             random.setstate(rng["python"])
             self._verified = (path, manifest)
+            self._collect_garbage(path)
             meta = dict(manifest["meta"])
             meta["resumed"] = meta.get("resumed", 0) + 1
             loaded_venv.seed((model.seed or 0) + 1_000_003 * meta["resumed"])

@@ -21,7 +21,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint, atomic_write_text
+from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.common.io import atomic_write_text
 from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals import make_adapter
