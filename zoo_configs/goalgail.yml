@@ -64,10 +64,9 @@ PointMaze_UMaze-v3:
   env_kwargs:
     continuing_task: False
     max_episode_steps: 300
-  # Mazes report info["success"]: the Monitor (inside the wrapper) logs that; the wrapper adds is_success for
-  # rl-zoo3's EvalCallback (evaluations.npz successes) and enjoy.
-  monitor_kwargs: "dict(info_keywords=('success',))"
-  env_wrapper: sb3_goalgan.zoo.wrappers.SuccessInfoWrapper
+  # Mazes report info["success"]; the launcher puts SuccessInfoWrapper (is_success) under the Monitor, so
+  # monitor.csv, rl-zoo3's EvalCallback and enjoy read is_success as for Fetch.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
   replay_buffer_kwargs:
     demonstrations: logs/demos/PointMaze_UMaze-v3.npz
     n_sampled_goal: 4

@@ -49,7 +49,7 @@ PointMaze_UMaze-v3: &maze
   env_kwargs:
     continuing_task: False
     max_episode_steps: 300
-  monitor_kwargs: "dict(info_keywords=('success',))"
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
   env_wrapper:
     - sb3_goalgan.goalgan.GoalCurriculumWrapper:
         reward_type: negative_sparse

@@ -55,8 +55,8 @@ PointMaze_UMaze-v3: &maze
   env_kwargs: &maze_env
     continuing_task: False
     max_episode_steps: 300
-  # Mazes report info["success"] (the Monitor sits inside the curriculum wrapper, which adds is_success).
-  monitor_kwargs: "dict(info_keywords=('success',))"
+  # Mazes report info["success"]; the launcher adds is_success under the Monitor (SuccessInfoWrapper).
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
   env_wrapper:
     - sb3_goalgan.goalgan.GoalCurriculumWrapper:
         adapter_kwargs: &maze_adapter

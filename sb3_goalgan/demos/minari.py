@@ -1,11 +1,16 @@
-"""Load demonstrations from a local Minari dataset (no download).
+"""Load demonstrations from a local Minari dataset (no download), and write them as one.
 
 Minari datasets of Gymnasium-Robotics goal envs store Dict observations with the keys
 ``observation`` / ``achieved_goal`` / ``desired_goal`` and ``T + 1`` observations per episode of
 ``T`` actions, which is exactly the layout of :class:`~sb3_goalgan.demos.dataset.Demonstrations`.
 
+:func:`save_minari` writes :class:`~sb3_goalgan.demos.dataset.Demonstrations` (e.g. the scripted experts'
+Fetch and maze episodes, for which Gymnasium-Robotics ships no Minari dataset) as a local Minari dataset under
+``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``), readable by ``minari.load_dataset`` and by
+:func:`load_minari`.
+
 ``minari`` is an optional dependency (``pip install -c constraints.txt -e ".[minari]"``); it is
-imported only when :func:`load_minari` is called.
+imported only when :func:`load_minari` or :func:`save_minari` is called.
 """
 
 from __future__ import annotations
@@ -22,12 +27,12 @@ from sb3_goalgan.demos.dataset import OBS_KEYS, DemonstrationError, Demonstratio
 SUCCESS_INFO_KEYS = ("is_success", "success")
 
 
-def _import_minari() -> Any:
+def _import_minari(caller: str = "load_minari") -> Any:
     try:
         import minari
     except ImportError as exc:
         raise ImportError(
-            "load_minari needs the optional 'minari' package (with h5py): pip install -c constraints.txt -e '.[minari]'"
+            f"{caller} needs the optional 'minari' package (with h5py): pip install -c constraints.txt -e '.[minari]'"
         ) from exc
     return minari
 
@@ -115,3 +120,105 @@ def load_minari(
     demos = Demonstrations.from_episodes(episodes)
     action_space = dataset.action_space if not state_only and isinstance(dataset.action_space, spaces.Box) else None
     return demos.validate(observation_space=obs_space, action_space=action_space)
+
+
+#: Default ``algorithm_name`` of the datasets :func:`save_minari` writes.
+SCRIPTED_EXPERT = "sb3_goalgan scripted expert"
+
+
+def save_minari(
+    demos: Demonstrations,
+    dataset_id: str,
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    algorithm_name: str = SCRIPTED_EXPERT,
+    author: str | None = None,
+    author_email: str | None = None,
+    code_permalink: str | None = None,
+    description: str | None = None,
+) -> Any:
+    """Write ``demos`` as the local Minari dataset ``dataset_id`` (under ``MINARI_DATASETS_PATH``).
+
+    Each episode keeps its ``L + 1`` Dict observations and ``L`` actions; the rewards are the env's
+    ``compute_reward`` of each step's achieved / desired goals (the demonstrations store none); an episode shorter
+    than the env's time limit is marked terminated at its end, a full-length one truncated. ``infos["is_success"]``
+    (``L + 1`` values, 0 but the last) holds the episode's success when the demonstrations have it, so that
+    :func:`load_minari` gets it back. The metadata Minari asks for is filled in: env spec (also as the eval env),
+    algorithm and description here, author, e-mail and code permalink from the arguments (Minari warns about
+    those left out).
+
+    :param demos: the episodes (with actions: Minari datasets have them)
+    :param dataset_id: Minari id, ``namespace/name-v0`` style (e.g. ``fetch/reach/expert-v0``)
+    :param env_id: the env the episodes come from (its spec is stored, for ``dataset.recover_environment()``)
+    :param env_kwargs: the kwargs the env was made with (e.g. ``max_episode_steps``)
+    :param algorithm_name: the dataset's ``algorithm_name``
+    :param author: the dataset's author (who recorded it)
+    :param author_email: the author's e-mail
+    :param code_permalink: link to the code that produced the episodes (e.g. this package's version on GitHub)
+    :param description: the dataset's description (None for one naming the env and the episodes)
+    :return: the ``minari.MinariDataset`` written
+    :raises DemonstrationError: if the demonstrations have no actions
+    :raises ValueError: if a dataset ``dataset_id`` exists already (naming it)
+    """
+    minari = _import_minari("save_minari")
+    import gymnasium as gym
+    from minari.data_collector import EpisodeBuffer
+
+    if not demos.has_actions:
+        raise DemonstrationError("actions: Minari datasets need actions; these demonstrations are state only")
+    if dataset_id in minari.list_local_datasets():
+        raise ValueError(f"a local Minari dataset {dataset_id!r} exists already; delete it or choose another id")
+    if env_id.startswith("sb3_goalgan/"):
+        import sb3_goalgan.envs  # noqa: F401  (registers the point masses)
+    else:
+        from sb3_goalgan.demos.record import _make_env
+
+        _make_env(env_id, {})[0].close()  # registers Gymnasium-Robotics' envs
+    env = gym.make(env_id, **(env_kwargs or {}))
+    try:
+        limit = env.spec.max_episode_steps if env.spec is not None else None
+        buffers = []
+        for i in range(demos.n_episodes):
+            episode = demos.episode(i)
+            n_steps = len(episode["actions"])
+            achieved, desired = episode["achieved_goal"][1:], episode["desired_goal"][1:]
+            rewards = np.asarray(env.unwrapped.compute_reward(achieved, desired, {}), dtype=np.float64).reshape(-1)
+            ended_early = limit is None or n_steps < limit
+            terminations = np.zeros(n_steps, dtype=bool)
+            truncations = np.zeros(n_steps, dtype=bool)
+            terminations[-1] = ended_early
+            truncations[-1] = not ended_early
+            infos: dict[str, Any] = {}
+            if demos.success is not None:
+                success = np.zeros(n_steps + 1, dtype=np.float64)
+                success[-1] = float(demos.success[i])
+                infos["is_success"] = success
+            buffers.append(
+                EpisodeBuffer(
+                    id=i,
+                    observations={key: np.asarray(episode[key]) for key in OBS_KEYS},
+                    actions=np.asarray(episode["actions"]),
+                    rewards=list(rewards),
+                    terminations=list(terminations),
+                    truncations=list(truncations),
+                    infos=infos,
+                )
+            )
+        if description is None:
+            description = (
+                f"{demos.n_episodes} episodes of {env_id} by {algorithm_name} ({demos.n_transitions} transitions), "
+                "written by sb3_goalgan.demos.save_minari"
+            )
+        return minari.create_dataset_from_buffers(
+            dataset_id,
+            buffers,
+            env=env,
+            eval_env=env.spec,
+            algorithm_name=algorithm_name,
+            author=author,
+            author_email=author_email,
+            code_permalink=code_permalink,
+            description=description,
+        )
+    finally:
+        env.close()

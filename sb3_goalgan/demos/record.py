@@ -3,10 +3,11 @@
 Command line::
 
     python -m sb3_goalgan.demos.record --env FetchPickAndPlace-v4 -n 20 --out demos.npz \\
-        [--noise-std 0.1] [--epsilon 0.2] [--seed 0] [--only-successful] [--state-only]
+        [--noise-std 0.1] [--epsilon 0.2] [--seed 0] [--only-successful] [--state-only] [--minari-id ID]
 
-writes the episodes to a ``.npz`` file (:class:`~sb3_goalgan.demos.dataset.Demonstrations`) and
-prints the expert's success rate over the episodes it ran.
+writes the episodes to a ``.npz`` file (:class:`~sb3_goalgan.demos.dataset.Demonstrations`) and/or, with
+``--minari-id``, as a local Minari dataset (:func:`~sb3_goalgan.demos.minari.save_minari`, under
+``MINARI_DATASETS_PATH``), and prints the expert's success rate over the episodes it ran.
 """
 
 from __future__ import annotations
@@ -183,7 +184,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--env", required=True, help="env id, e.g. FetchPickAndPlace-v4 or PointMaze_UMaze-v3")
     parser.add_argument("-n", "--n-episodes", type=int, required=True, help="number of episodes to record")
-    parser.add_argument("--out", required=True, help="output .npz path")
+    parser.add_argument("--out", default=None, help="output .npz path (needed unless --minari-id is given)")
+    parser.add_argument(
+        "--minari-id", default=None, help="also write a local Minari dataset with this id (e.g. fetch/reach/expert-v0)"
+    )
+    parser.add_argument("--minari-author", default=None, help="the Minari dataset's author")
+    parser.add_argument("--minari-author-email", default=None, help="the Minari dataset's author e-mail")
+    parser.add_argument("--minari-code-permalink", default=None, help="the Minari dataset's code permalink")
     parser.add_argument("--noise-std", type=float, default=0.0, help="Gaussian action noise std")
     parser.add_argument("--epsilon", type=float, default=0.0, help="probability of a uniform random action")
     parser.add_argument("--seed", type=int, default=0)
@@ -191,6 +198,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--state-only", action="store_true", help="drop the actions")
     parser.add_argument("--max-episode-steps", type=int, default=None, help="override the env's time limit")
     args = parser.parse_args(argv)
+    if args.out is None and args.minari_id is None:
+        parser.error("give --out PATH.npz and/or --minari-id ID")
+    if args.minari_id is not None and args.state_only:
+        parser.error("--minari-id: Minari datasets need actions, drop --state-only")
 
     outcomes: list[bool | None] = []
     env_kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
@@ -209,14 +220,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    demos.save(args.out)
+    targets = []
+    if args.out is not None:
+        demos.save(args.out)
+        targets.append(args.out)
+    if args.minari_id is not None:
+        from sb3_goalgan.demos.minari import save_minari
+
+        try:
+            dataset = save_minari(
+                demos,
+                args.minari_id,
+                args.env,
+                env_kwargs=env_kwargs,
+                algorithm_name=_algorithm_name(args),
+                author=args.minari_author,
+                author_email=args.minari_author_email,
+                code_permalink=args.minari_code_permalink,
+            )
+        except (ValueError, ImportError) as exc:
+            print(f"error: --minari-id {args.minari_id}: {exc}", file=sys.stderr)
+            return 1
+        targets.append(f"the Minari dataset {args.minari_id} ({dataset.spec.data_path})")
     known = [s for s in outcomes if s is not None]
     rate = f"{np.mean(known):.3f} ({sum(known)}/{len(known)} episodes)" if known else "not reported by the env"
     print(
         f"{args.env}: saved {demos.n_episodes} episodes ({demos.n_transitions} transitions"
-        f"{', state only' if args.state_only else ''}) to {args.out}; expert success rate {rate}"
+        f"{', state only' if args.state_only else ''}) to {' and '.join(targets)}; expert success rate {rate}"
     )
     return 0
+
+
+def _algorithm_name(args: argparse.Namespace) -> str:
+    """The Minari ``algorithm_name`` of a recording: the scripted expert and its perturbation."""
+    name = "sb3_goalgan scripted expert"
+    perturbations = (("noise_std", args.noise_std), ("epsilon", args.epsilon))
+    extras = [f"{label} {value}" for label, value in perturbations if value]
+    if args.only_successful:
+        extras.append("successful episodes only")
+    return f"{name} ({', '.join(extras)})" if extras else name
 
 
 if __name__ == "__main__":

@@ -11,16 +11,24 @@ In a YAML file::
 
 Both take what rl-zoo3 cannot pass them from the run itself (see :mod:`sb3_goalgan.zoo.context`): the seed
 (``--seed``), the env id and its ``env_kwargs``, and the run folder, where coverage goes to ``coverage.csv``
-(``method,env,seed,env_steps,coverage``, the project's shared results format).
+(``method,env,seed,env_steps,coverage``, the project's shared results format), the goal-space pictures to
+``goal_space/`` and the curriculum state beside every saved model (``<model>_curriculum.pt``, see
+:func:`curriculum_path`). Coverage and the pictures also go to the run's logger (tensorboard with ``-tb``).
+
+The other classes here replace rl-zoo3's own callbacks in launcher runs (:func:`sb3_goalgan.zoo.launcher.register`):
+checkpoints and best models that save the curriculum beside them (the Optuna trial evaluation that reports
+coverage is :class:`sb3_goalgan.zoo.trial.CoverageTrialEvalCallback`). This module does not import rl-zoo3.
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
 from sb3_goalgan.goalgan.callback import GoalGANCallback as _GoalGANCallback
 from sb3_goalgan.goals.coverage import CoverageEvalCallback as _CoverageEvalCallback
@@ -28,19 +36,138 @@ from sb3_goalgan.zoo import context
 
 #: File name of the coverage log in the run folder.
 COVERAGE_CSV = "coverage.csv"
+#: Folder of the goal-space pictures in the run folder (``plot_dir`` default).
+GOAL_SPACE_DIR = "goal_space"
+#: Suffix of the curriculum state saved beside a model (``<model without .zip>_curriculum.pt``).
+CURRICULUM_SUFFIX = "_curriculum.pt"
+# What the pictures are logged to: only the formats that take images (tensorboard), never stdout / csv / json.
+_IMAGE_EXCLUDE = ("stdout", "log", "json", "csv")
+
+
+def curriculum_path(model_path: str) -> str:
+    """Where the curriculum of the model saved at ``model_path`` is (``X.zip`` -> ``X_curriculum.pt``).
+
+    :param model_path: path of a model zip (with or without ``.zip``)
+    """
+    model_path = os.fspath(model_path)
+    stem = model_path[: -len(".zip")] if model_path.endswith(".zip") else model_path
+    return stem + CURRICULUM_SUFFIX
+
+
+def _log_figure(logger: Any, key: str, figure: Any, path: str | None) -> None:
+    """Save ``figure`` to ``path`` (if any) and log it as an image under ``key``, then close it."""
+    import matplotlib.pyplot as plt
+    from stable_baselines3.common.logger import Image
+
+    try:
+        if path is not None:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            figure.savefig(path, dpi=100)
+        figure.canvas.draw()
+        image = np.asarray(figure.canvas.buffer_rgba())[..., :3].copy()
+        logger.record(key, Image(image, "HWC"), exclude=_IMAGE_EXCLUDE)
+    finally:
+        plt.close(figure)
 
 
 class GoalGANCallback(_GoalGANCallback):
-    """:class:`sb3_goalgan.goalgan.GoalGANCallback` seeded with the run's ``--seed`` when ``seed`` is not given.
+    """:class:`sb3_goalgan.goalgan.GoalGANCallback` seeded with the run's ``--seed`` when ``seed`` is not given,
+    drawing its goal-space pictures into the run folder and the run's logger.
 
     Takes the same keyword arguments (all YAML-serialisable: ``method``, ``n_goals``, ``steps_per_iteration``,
-    ``label_source``, ``n_rollouts``, ``gan_kwargs``, ``adapter_kwargs``, ...).
+    ``label_source``, ``n_rollouts``, ``gan_kwargs``, ``adapter_kwargs``, ...). ``plot_dir``: None (default) for
+    ``<run folder>/goal_space`` (no files during ``-optimize``, where trials share no run folder), a relative path
+    for a folder inside the run folder, ``False`` for no pictures at all. Each picture is also logged as the image
+    ``curriculum/goal_space`` (tensorboard).
+
+    The state (GAN, optimisers, goal buffer, RNG, iteration clock) is saved beside every model the launcher saves
+    (:meth:`save_beside`) and restored from beside the model of ``-i`` (:meth:`load_beside`).
+
+    :param plot_dir: where the goal-space pictures go (see above)
+    :param kwargs: the :class:`sb3_goalgan.goalgan.GoalGANCallback` arguments
     """
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
+    def __init__(self, plot_dir: str | bool | None = None, **kwargs: Any) -> None:
+        self._plot_pictures = plot_dir is not False
+        folder = context.run_folder()
+        if plot_dir is None or plot_dir is True:
+            plot_dir = None if folder is None else os.path.join(folder, GOAL_SPACE_DIR)
+        elif plot_dir is False:
+            plot_dir = None
+        elif folder is not None and not os.path.isabs(plot_dir):
+            plot_dir = os.path.join(folder, plot_dir)
+        elif folder is None and context.experiment is not None and not os.path.isabs(plot_dir):
+            plot_dir = None  # -optimize: every trial would write over the same relative folder
+        super().__init__(plot_dir=plot_dir, **kwargs)
         self._seed_from_run = kwargs.get("seed") is None
+        self._final_state: dict[str, Any] | None = None
         context.curriculum = self
+
+    def _on_training_start(self) -> None:
+        self._final_state = None
+        super()._on_training_start()
+
+    def _plot_iteration(self, goid_fraction: float) -> None:
+        from sb3_goalgan.plotting import plot_goal_space
+
+        out = None if self.plot_dir is None else os.path.join(self.plot_dir, f"goals_{self.iteration:04d}.png")
+        figure = plot_goal_space(
+            self.adapter,
+            goals=self.last_labelled_goals,
+            labels=self.last_labels,
+            title=f"{self.method}: iteration {self.iteration}, {self.total_env_steps} env steps, "
+            f"GOID {goid_fraction:.2f}",
+        )
+        _log_figure(self.logger, "curriculum/goal_space", figure, out)
+
+    def _on_training_end(self) -> None:
+        super()._on_training_end()
+        # rl-zoo3 closes the envs before it saves the model: keep the state while they are open.
+        self._final_state = self.state_dict()
+
+    def save_beside(self, model_path: str) -> str:
+        """Save the curriculum beside the model saved at ``model_path``; returns the file written.
+
+        :param model_path: the model's zip
+        """
+        path = curriculum_path(model_path)
+        state = self._final_state
+        if state is None:
+            try:
+                state = self.state_dict()
+            except (EOFError, BrokenPipeError, AttributeError, OSError):  # envs already closed (interrupted run)
+                state = self._state_without_envs()
+        import torch as th
+
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        th.save(state, path)
+        return path
+
+    def _state_without_envs(self) -> dict[str, Any]:
+        model, self.model = self.model, None  # type: ignore[assignment]
+        try:
+            return self.state_dict()
+        finally:
+            self.model = model
+
+    def load_beside(self, model_path: str, required: bool = False) -> str | None:
+        """Load the curriculum saved beside ``model_path`` (applied when training starts); returns its path.
+
+        :param model_path: the model's zip
+        :param required: raise if there is none (else warn that the curriculum starts over)
+        """
+        path = curriculum_path(model_path)
+        if not os.path.exists(path):
+            message = (
+                f"no curriculum state {path} beside {model_path}: the {self.method} curriculum starts over "
+                "(iteration 0, a new GAN)"
+            )
+            if required:
+                raise FileNotFoundError(message)
+            warnings.warn(message, stacklevel=2)
+            return None
+        self.load(path)
+        return path
 
     def _init_callback(self) -> None:
         if self._seed_from_run and self.gan is None and self.buffer is None:
@@ -66,7 +193,13 @@ class CoverageEvalCallback(_CoverageEvalCallback):
     :param method: value of the ``method`` column; None for the run's curriculum method (or ``"none"``)
     :param count_curriculum_steps: put the curriculum's own labelling rollouts into ``env_steps`` (the budget
         Goal GAN's curves count); the model's ``num_timesteps`` stays the trigger of the evaluations
+    :param plot: also draw the coverage map at each evaluation (``<run folder>/goal_space/coverage_<steps>.png``
+        and the logger's image ``eval/coverage_map``)
     :param kwargs: the remaining :class:`sb3_goalgan.goals.CoverageEvalCallback` arguments
+
+    Every evaluation (the one at the end of training included) is dumped to the logger at once, so that
+    ``eval/coverage`` reaches tensorboard at its own step. During ``-optimize`` the trial's evaluation
+    (:class:`CoverageTrialEvalCallback`) runs this callback's evaluation, which then has no schedule of its own.
     """
 
     def __init__(
@@ -79,6 +212,7 @@ class CoverageEvalCallback(_CoverageEvalCallback):
         log_path: str | None = None,
         method: str | None = None,
         count_curriculum_steps: bool = True,
+        plot: bool = True,
         **kwargs: Any,
     ) -> None:
         from sb3_goalgan.goals import make_adapter
@@ -93,6 +227,14 @@ class CoverageEvalCallback(_CoverageEvalCallback):
             log_path = None if folder is None else os.path.join(folder, COVERAGE_CSV)
         self._method_from_run = method is None
         self.count_curriculum_steps = count_curriculum_steps
+        folder = context.run_folder()
+        self.plot_dir = None if not plot or folder is None else os.path.join(folder, GOAL_SPACE_DIR)
+        self.plot = plot
+        #: Driven by the Optuna trial's evaluation (``-optimize``), not by ``eval_freq``.
+        self.trial_driven = context.optimizing()
+        if self.trial_driven:
+            kwargs["eval_at_start"] = False
+            kwargs["eval_at_end"] = False
         super().__init__(
             eval_env,
             eval_freq=eval_freq,
@@ -104,6 +246,10 @@ class CoverageEvalCallback(_CoverageEvalCallback):
             **kwargs,
         )
         self._curriculum = None
+        context.coverage = self
+
+    def _on_step(self) -> bool:
+        return True if self.trial_driven else super()._on_step()
 
     def _init_callback(self) -> None:
         if self.seed is None:
@@ -114,6 +260,23 @@ class CoverageEvalCallback(_CoverageEvalCallback):
         super()._init_callback()
 
     def evaluate(self) -> Any:
+        result = self._evaluate()
+        if self.plot:
+            from sb3_goalgan.plotting import plot_goal_space
+
+            name = f"coverage_{self.num_timesteps:09d}.png"
+            out = None if self.plot_dir is None else os.path.join(self.plot_dir, name)
+            figure = plot_goal_space(
+                self.adapter,
+                coverage_result=result,
+                title=f"{self.method}: coverage {result.coverage:.2f} at {self.num_timesteps} steps",
+            )
+            _log_figure(self.logger, "eval/coverage_map", figure, out)
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(self.num_timesteps)
+        return result
+
+    def _evaluate(self) -> Any:
         if not (self.count_curriculum_steps and self._curriculum is not None):
             return super().evaluate()
         # Report learner + curriculum steps in the CSV (same x-axis as benchmarks/goalgan_coverage.py).
@@ -129,3 +292,32 @@ class CoverageEvalCallback(_CoverageEvalCallback):
             append_result_row(log_path, self.method, self.env_id or "", self.seed, steps, result.coverage)
         self.logger.record("eval/coverage_env_steps", self.num_timesteps + self._curriculum.curriculum_env_steps)
         return result
+
+
+class CurriculumCheckpointCallback(CheckpointCallback):
+    """rl-zoo3's ``--save-freq`` checkpoints, each with the run's curriculum beside it
+    (``rl_model_<steps>_steps_curriculum.pt``), so that ``-i`` / ``enjoy --load-checkpoint`` find it."""
+
+    def _on_step(self) -> bool:
+        result = super()._on_step()
+        if self.n_calls % self.save_freq == 0 and isinstance(context.curriculum, GoalGANCallback):
+            path = context.curriculum.save_beside(self._checkpoint_path(extension="zip"))
+            if self.verbose >= 2:
+                print(f"Saving curriculum to {path}")
+        return result
+
+
+class CurriculumEvalCallback(EvalCallback):
+    """rl-zoo3's ``--eval-freq`` evaluation, whose best model (``best_model.zip``) gets the curriculum beside it."""
+
+    def _on_step(self) -> bool:
+        best = self.best_mean_reward
+        result = super()._on_step()
+        if (
+            self.best_mean_reward > best
+            and self.best_model_save_path is not None
+            and isinstance(context.curriculum, GoalGANCallback)
+        ):
+            context.curriculum.save_beside(os.path.join(self.best_model_save_path, "best_model.zip"))
+        return result
+

@@ -13,12 +13,24 @@ from typing import Any
 experiment: Any = None
 #: The Goal GAN curriculum callback of that run, if any (the coverage callback adds its env steps).
 curriculum: Any = None
+#: The coverage callback built last (an ``-optimize`` trial's evaluation reports its coverage).
+coverage: Any = None
 
 
 def set_experiment(manager: Any) -> None:
-    global experiment, curriculum
+    """Record the run being set up (and forget the callbacks of the previous one).
+
+    :param manager: rl-zoo3's ``ExperimentManager``
+    """
+    global experiment, curriculum, coverage
     experiment = manager
     curriculum = None
+    coverage = None
+
+
+def optimizing() -> bool:
+    """Whether the run is an ``-optimize`` search (trials have no run folder)."""
+    return experiment is not None and bool(getattr(experiment, "optimize_hyperparameters", False))
 
 
 def run_folder() -> str | None:

@@ -18,10 +18,19 @@ def sample_goalgail_params(trial: Any, n_actions: int, n_envs: int, additional_a
 
 
 def convert_goalgail_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
-    """Trial params (as stored by Optuna) -> GoalGAIL kwargs, for ``--trial-id`` / ``load_trial``."""
+    """Trial params (as stored by Optuna) -> GoalGAIL kwargs, for ``--trial-id`` / ``load_trial``.
+
+    The trial's ``noise_type`` / ``noise_std`` are kept: rl-zoo3 turns them into the action noise, as for the
+    YAML's own keys (a trial without noise has ``noise_type: None``, which the launcher turns into no noise).
+
+    :param sampled_params: the trial's ``params``
+    """
     from rl_zoo3.hyperparams_opt import convert_offpolicy_params
 
     params = dict(sampled_params)
-    params.pop("noise_type", None)
-    params.pop("noise_std", None)
-    return convert_offpolicy_params(params)
+    noise = {key: params.pop(key) for key in ("noise_type", "noise_std") if key in params}
+    hyperparams = convert_offpolicy_params(params)
+    if "noise_type" in noise:
+        hyperparams["noise_type"] = noise["noise_type"]
+        hyperparams["noise_std"] = float(noise.get("noise_std", 0.0))
+    return hyperparams

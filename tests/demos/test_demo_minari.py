@@ -144,3 +144,32 @@ def test_clear_error_without_minari(monkeypatch):
     monkeypatch.setitem(sys.modules, "minari", None)  # makes `import minari` raise ImportError
     with pytest.raises(ImportError, match="pip install"):
         load_minari("anything-v0")
+
+
+def test_record_cli_writes_a_minari_dataset(datasets_path, tmp_path):
+    """``record --minari-id``: a dataset Minari itself reads, with its metadata, equal to the ``.npz``."""
+    from sb3_goalgan.demos import Demonstrations
+    from sb3_goalgan.demos.record import main
+
+    out = str(tmp_path / "reach.npz")
+    args = ["--env", "FetchReach-v4", "-n", "2", "--max-episode-steps", "5", "--out", out,
+            "--minari-id", "test/reach/scripted-v0", "--minari-author", "tester"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Minari's reminders (author e-mail, code permalink)
+        assert main(args) == 0
+    dataset = minari.load_dataset("test/reach/scripted-v0")
+    assert dataset.total_episodes == 2 and dataset.total_steps == 10
+    metadata = dataset.storage.metadata
+    assert "scripted expert" in metadata["algorithm_name"] and "FetchReach-v4" in metadata["env_spec"]
+    assert dataset.recover_environment().spec.max_episode_steps == 5
+    npz = Demonstrations.load(out)
+    for i, episode in enumerate(dataset.iterate_episodes()):
+        expected = npz.episode(i)
+        for key in OBS_KEYS:
+            np.testing.assert_array_equal(episode.observations[key], expected[key])
+        np.testing.assert_array_equal(episode.actions, expected["actions"])
+        assert episode.truncations[-1] and not episode.terminations.any()
+    loaded = load_minari("test/reach/scripted-v0")
+    np.testing.assert_array_equal(loaded.observation, npz.observation)
+    np.testing.assert_array_equal(loaded.success, npz.success)
+    assert main(args) == 1  # same id again: refused, naming it
