@@ -335,7 +335,7 @@ def plot_all(results: str) -> None:
             if expert:
                 reference = {"noisy expert": float(np.mean(expert))}
         out = os.path.join(results, f"{kind}__{ENV_ID}.png")
-        plot_curves(paths, metric="success_rate", out=out, reference=reference,
+        plot_curves(paths, metric="success_rate", out=out, reference=reference, band="ci95",
                     title=f"{ENV_ID}: 20 {kind} demos, deterministic success vs env steps")
         print(f"wrote {out}")
 

@@ -182,7 +182,7 @@ def summarize(threshold: float = 0.95) -> str:
         "| labelling share of env steps | curriculum share of train time |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for json_path in sorted(glob.glob(os.path.join(RESULTS, "*.json"))):
+    for json_path in sorted(glob.glob(os.path.join(RESULTS, "*__s*.json"))):  # one per job
         with open(json_path) as f:
             info = json.load(f)
         csv_path = json_path[: -len(".json")] + ".csv"
@@ -219,7 +219,7 @@ def plot_all() -> None:
             reference = {f"paper {m}": v[n] for m, v in PAPER_POINTMASS.items()}
         out = os.path.join(RESULTS, f"{suite}__{env_id}.png")
         variant = f", {suite}" if base != suite else ""
-        fig = plot_curves(paths, metric="coverage", out=out, reference=reference,
+        fig = plot_curves(paths, metric="coverage", out=out, reference=reference, band="ci95",
                           title=f"{env_id} ({SUITES[base]['learner']}{variant}): coverage vs env steps")
         import matplotlib.pyplot as plt
 
@@ -252,7 +252,10 @@ def main() -> None:
     globals()["RESULTS"] = args.results
     os.makedirs(RESULTS, exist_ok=True)
     if args.summary:
+        from aggregate import aggregate  # benchmarks/aggregate.py, beside this script
+
         print(summarize())
+        aggregate(RESULTS, "coverage", every=50_000, thresholds=[0.9, 0.95])
         return
     if not args.plot:
         th.set_num_threads(args.threads)
