@@ -78,13 +78,16 @@ def _start(cmd: list[str], log_path: str) -> subprocess.Popen:
 def _resumed_at(log_path: str) -> int | None:
     """The env steps the last run of the log resumed at (``None``: it started from scratch)."""
     text = open(log_path).read().rsplit("\n### ", 1)[-1]
-    match = re.search(r"resum\w* (?:at )?(\d+)|resumed at (\d+)", text)
-    return None if match is None else int(next(g for g in match.groups() if g))
+    # goalgan_coverage: "[...] resumed at N learner env steps"; goalgail_fetch: "resume <job> at N env steps".
+    match = re.search(r"\bresumed? (?:\S+ )?at (\d+)", text)
+    return None if match is None else int(match.group(1))
 
 
-def check_results(results: str, runner: dict[str, Any], committed_rows: list[list[dict[str, Any]]]) -> list[str]:
+def check_results(results: str, runner: dict[str, Any], committed_rows: list[list[dict[str, Any]]],
+                  loads: list[int]) -> list[str]:
     """What is inconsistent in the finished job's CSV, JSON and checkpoint (an empty list: nothing);
-    ``committed_rows``: the rows of the newest complete checkpoint at each kill, which must all survive."""
+    ``committed_rows``: the rows of the newest complete checkpoint at each kill, which must all survive; the job's
+    own count of checkpoint loads is appended to ``loads``."""
     problems = []
     name, metric = runner["job"], runner["metric"]
     csv_path, json_path = os.path.join(results, name + ".csv"), os.path.join(results, name + ".json")
@@ -111,6 +114,7 @@ def check_results(results: str, runner: dict[str, Any], committed_rows: list[lis
         problems.append(f"CSV has non-finite {metric}")
     with open(json_path) as f:
         summary = json.load(f)
+    loads.append(int(summary.get("resumed_from_checkpoint", 0)))
     if summary["env_steps"] != steps[-1]:
         problems.append(f"JSON env steps {summary['env_steps']} != CSV last row {steps[-1]}")
     ckpt_dir = os.path.join(results, "checkpoints", name)
@@ -134,6 +138,7 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
     events: list[dict[str, Any]] = []
     failures: list[str] = []
     committed_rows: list[list[dict[str, Any]]] = []
+    loads: list[int] = []
     start = time.time()
     while len(events) < kills:
         proc = _start(cmd, log_path)
@@ -193,11 +198,12 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
         if proc.returncode != 0:
             failures.append(f"final run exited with {proc.returncode} (see {log_path})")
         else:
-            failures += check_results(results, runner, committed_rows)
+            failures += check_results(results, runner, committed_rows, loads)
     return dict(
         runner=runner_name, kills=len(events), kills_during_checkpoint_write=sum(e["during_checkpoint_write"]
                                                                                for e in events),
         resumed_runs=sum(e.get("next_run_resumed_at") is not None for e in events),
+        checkpoint_loads_in_job=loads[0] if loads else None,
         failures=failures, corrupt_or_unresumable=len(failures), events=events, seed=seed,
         seconds=round(time.time() - start, 1), job_command=shlex.join(["python", *runner["args"]]),
         command="python " + shlex.join(["benchmarks/kill_test.py", *sys.argv[1:]]))
