@@ -11,6 +11,7 @@ often. ``env_steps`` counts the steps actually simulated.
 from __future__ import annotations
 
 import csv
+import io
 import os
 import weakref
 from collections.abc import Sequence
@@ -22,6 +23,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
+from sb3_goalgan.common.io import atomic_write_text
 from sb3_goalgan.envs.point_mass import PointMassEnv
 from sb3_goalgan.goals.base import GoalAdapter, check_goals, make_registered_env, unwrapped_chain
 
@@ -429,17 +431,22 @@ class CoverageEvalCallback(BaseCallback):
 def append_result_row(
     path: str | os.PathLike[str], method: str, env: str, seed: int | None, env_steps: int, coverage: float
 ) -> None:
-    """Append one ``method,env,seed,env_steps,coverage`` row, writing the header if the file is new or empty."""
+    """Add one ``method,env,seed,env_steps,coverage`` row, writing the header if the file is new or empty.
+
+    The file is rewritten whole and atomically (:func:`~sb3_goalgan.common.io.atomic_write_text`) rather than
+    appended to: a kill in the middle of a write leaves the previous rows, never a torn last line.
+    """
     path = os.fspath(path)
-    directory = os.path.dirname(path)
-    if directory:
-        os.makedirs(directory, exist_ok=True)
-    new = not os.path.exists(path) or os.path.getsize(path) == 0
-    with open(path, "a", newline="") as f:
-        writer = csv.writer(f)
-        if new:
-            writer.writerow(RESULTS_COLUMNS)
-        writer.writerow([method, env, "" if seed is None else seed, int(env_steps), f"{coverage:.6f}"])
+    old = ""
+    if os.path.exists(path):
+        with open(path, newline="") as f:
+            old = f.read()
+    text = io.StringIO()
+    writer = csv.writer(text)
+    if not old:
+        writer.writerow(RESULTS_COLUMNS)
+    writer.writerow([method, env, "" if seed is None else seed, int(env_steps), f"{coverage:.6f}"])
+    atomic_write_text(path, old + text.getvalue())
 
 
 def read_results(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
