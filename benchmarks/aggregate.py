@@ -67,12 +67,13 @@ class Group:
         return out
 
 
-def load_groups(folder: str, metric: str) -> dict[tuple[str, str, str], Group]:
-    """Every per-job CSV of ``folder``, grouped by (suite, env, method)."""
+def load_groups(folder: str, metric: str, finished_only: bool = False) -> dict[tuple[str, str, str], Group]:
+    """Every per-job CSV of ``folder``, grouped by (suite, env, method); ``finished_only``: only the jobs whose
+    summary JSON (written when a job ends) exists, so that a running job's partial curve counts nowhere."""
     groups: dict[tuple[str, str, str], Group] = {}
     for path in sorted(glob.glob(os.path.join(folder, "*__s*.csv"))):
         match = _JOB.match(os.path.basename(path))
-        if match is None:
+        if match is None or (finished_only and not os.path.exists(path[: -len(".csv")] + ".json")):
             continue
         with open(path, newline="") as f:
             rows = [(int(float(r["env_steps"])), float(r[metric])) for r in csv.DictReader(f)]
@@ -159,6 +160,47 @@ def markdown(summaries: Sequence[dict[str, Any]], metric: str, thresholds: Seque
 def separated(a: dict[str, Any], b: dict[str, Any]) -> bool:
     """Whether two aggregates' 95% intervals do not overlap (the README's rule for claiming "A beats B")."""
     return a["ci95"][1] < b["ci95"][0] or b["ci95"][1] < a["ci95"][0]
+
+
+def _at(group: Group, steps: float) -> dict[str, Any]:
+    return _interval(group.on_grid(np.array([float(steps)]))[:, 0])
+
+
+def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dict[str, Any]],
+                   metric: str = "coverage") -> str:
+    """The README's results table: one row per headline comparison, every method at the same env-step count.
+
+    Each ``rows`` entry: ``title``, ``suite``, ``env`` (as in the CSV names), ``methods`` (the first is the one
+    compared with each other), ``threshold``, ``command`` and optionally ``at`` (env steps; default: the last step
+    every seed of every method reached). A comparison is stated only where the 95% intervals separate.
+    """
+    lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold: "
+             "mean [95% CI] (per seed; + never) | verdict (95% intervals) |", "|---|---|---|---|---|"]
+    for row in rows:
+        found = [(m, groups[(row["suite"], row["env"], m)]) for m in row["methods"]
+                 if (row["suite"], row["env"], m) in groups]
+        if not found:
+            continue
+        at = row.get("at") or min(g.common_end for _, g in found)
+        values = {m: _at(g, at) for m, g in found}
+        to = {m: summarize_group(g, max(1, at), [row["threshold"]])["steps_to"][str(row["threshold"])]
+              for m, g in found}
+        seeds = ", ".join(f"{m} {len(g.seeds)}" for m, g in found)
+        at_cell = "; ".join(f"{m} {v['mean']:.3f} {_ci(v, '{:.3f}'.format)}" for m, v in values.items())
+        to_cell = "; ".join(f"{m} {_steps_cell(t)}" for m, t in to.items())
+        head, rest = found[0][0], [m for m, _ in found[1:]]
+        verdicts = []
+        for other in rest:
+            a, b = values[head], values[other]
+            if min(len(a["per_seed"]), len(b["per_seed"])) < 3:
+                verdicts.append(f"{head} vs {other}: no claim (< 3 seeds)")
+            elif separated(a, b):
+                verdicts.append(f"{head} {'>' if a['mean'] > b['mean'] else '<'} {other}")
+            else:
+                verdicts.append(f"{head} vs {other}: not separated")
+        lines.append(f"| {row['title']} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
+                     f"| {'; '.join(verdicts) or '-'} |")
+    return "\n".join(lines) + "\n"
 
 
 def aggregate(folder: str, metric: str, every: int, thresholds: Sequence[float]) -> list[dict[str, Any]]:

@@ -30,7 +30,7 @@ import numpy as np
 import torch as th
 
 from sb3_goalgan.checkpoint import TrainingCheckpoint
-from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json
+from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json, replace_marked_block
 from sb3_goalgan.goalgan.callback import METHODS
 from sb3_goalgan.goalgan.experiment import run_curriculum
 
@@ -100,6 +100,36 @@ PAPER_POINTMASS = {
     "uniform": {2: 0.58, 3: 0.13, 4: 0.05, 5: 0.0, 6: 0.0},
     "fit_all": {2: 0.99, 3: 0.85, 4: 0.42, 5: 0.33, 6: 0.13},
 }
+
+
+_ALL = ["goalgan", "uniform", "uniform_feasible", "uniform_l2", "fit_all", "oracle"]
+#: The README's Goal GAN result rows (``--summary --readme README.md``): every method at the same env steps.
+HEADLINES: list[dict[str, Any]] = [
+    *(dict(title=f"Point mass {n}-D, TRPO", suite="pointmass", env=f"sb3_goalgan_PointMass{n}D-v0",
+           methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
+           command=f"python benchmarks/goalgan_coverage.py --suite pointmass --dims {n} --methods goalgan uniform "
+                   "uniform_l2 fit_all oracle --seeds 0 1 2 --steps 600000")
+      for n in range(2, 7)),
+    dict(title="U-maze, fixed start, TRPO", suite="umaze_trpo", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
+         command="python benchmarks/goalgan_coverage.py --suite umaze_trpo --methods goalgan uniform_feasible "
+                 "uniform_l2 fit_all oracle --seeds 0 1 2"),
+    dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "uniform_feasible"], threshold=0.9,
+         command="python benchmarks/goalgan_coverage.py --suite umaze_sac_neg --methods goalgan uniform_feasible "
+                 "--seeds 0 1 2"),
+]
+README_MARKERS = ("<!-- goalgan-results:start -->", "<!-- goalgan-results:end -->")
+
+
+def write_readme_table(readme: str) -> None:
+    """The Goal GAN rows of ``readme`` (between :data:`README_MARKERS`) regenerated from the CSVs."""
+    from aggregate import headline_table, load_groups  # benchmarks/aggregate.py, beside this script
+
+    table = headline_table(load_groups(RESULTS, "coverage", finished_only=True), HEADLINES)
+    if not replace_marked_block(readme, *README_MARKERS, table):
+        raise SystemExit(f"{readme} has no {README_MARKERS[0]} / {README_MARKERS[1]} markers")
+    print(f"wrote the Goal GAN results table of {readme}")
 
 
 def job_name(suite: str, env_id: str, method: str, seed: int) -> str:
@@ -240,7 +270,11 @@ def main() -> None:
                         help='JSON overriding the suite\'s GoalGANCallback kwargs, e.g. \'{"n_rollouts": 2}\'')
     parser.add_argument("--tag", default="", help="suffix of the suite in the job names (for variants)")
     parser.add_argument("--plot", action="store_true", help="only draw the plots")
-    parser.add_argument("--summary", action="store_true", help="only write summary.md (a table of every job)")
+    parser.add_argument("--summary", action="store_true",
+                        help="only write summary.md (a table of every job) and aggregate.md (seed means, intervals)")
+    parser.add_argument("--readme", default=None,
+                        help="with --summary: also regenerate this README's Goal GAN results table (between "
+                             f"{README_MARKERS[0]} and {README_MARKERS[1]})")
     parser.add_argument("--verbose", type=int, default=1)
     parser.add_argument("--results", default=RESULTS, help="folder for the CSV / JSON / PNG files")
     parser.add_argument("--checkpoints", default=None,
@@ -256,6 +290,8 @@ def main() -> None:
 
         print(summarize())
         aggregate(RESULTS, "coverage", every=50_000, thresholds=[0.9, 0.95])
+        if args.readme:
+            write_readme_table(args.readme)
         return
     if not args.plot:
         th.set_num_threads(args.threads)

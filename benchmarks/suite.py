@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json
+from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, read_json, replace_marked_block
 from sb3_goalgan.common.stats import bootstrap_ci
 from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
 
@@ -546,11 +546,6 @@ def all_plots_command(jobs: Sequence[Job], suite_dir: str) -> str:
 
 def refresh_readme(readme: str, results_root: str) -> bool:
     """Replace the text between the results markers of ``readme`` with every suite's results.md."""
-    with open(readme) as f:
-        text = f.read()
-    if README_START not in text or README_END not in text:
-        print(f"{readme} has no {README_START} / {README_END} markers: not changed", file=sys.stderr)
-        return False
     tables = []
     for name in sorted(os.listdir(results_root)):
         path = os.path.join(results_root, name, "results.md")
@@ -558,10 +553,9 @@ def refresh_readme(readme: str, results_root: str) -> bool:
             with open(path) as f:
                 tables.append(f.read().strip())
     body = "\n\n".join(tables) if tables else "_No benchmark results yet._"
-    start = text.index(README_START) + len(README_START)
-    end = text.index(README_END)
-    with open(readme, "w") as f:
-        f.write(text[:start] + "\n" + body + "\n" + text[end:])
+    if not replace_marked_block(readme, README_START, README_END, body):
+        print(f"{readme} has no {README_START} / {README_END} markers: not changed", file=sys.stderr)
+        return False
     return True
 
 

@@ -46,3 +46,15 @@ def read_json(path: str) -> Any:
             return json.load(f)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DamagedFileError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def replace_marked_block(path: str, start: str, end: str, body: str) -> bool:
+    """Replace the text between the marker lines ``start`` and ``end`` of the file ``path`` with ``body``
+    (atomically); ``False`` (file unchanged) if a marker is missing."""
+    with open(path) as f:
+        text = f.read()
+    if start not in text or end not in text or text.index(start) > text.index(end):
+        return False
+    head, tail = text[: text.index(start) + len(start)], text[text.index(end):]
+    atomic_write_text(path, head + "\n" + body.strip("\n") + "\n" + tail)
+    return True

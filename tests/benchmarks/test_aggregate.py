@@ -72,3 +72,22 @@ def test_bootstrap_ci_per_column_and_errors():
     assert bootstrap_ci([0.7]) == (0.7, 0.7)
     with pytest.raises(ValueError, match="shape"):
         bootstrap_ci(np.zeros((2, 2, 2)))
+
+
+def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
+    for seed, (a, b) in enumerate([(0.9, 0.3), (0.95, 0.35), (1.0, 0.25)]):
+        _write(tmp_path, "s", "goalgan", seed, [(0, 0.1), (1000, a)])
+        _write(tmp_path, "s", "uniform", seed, [(0, 0.1), (1000, b)])
+        _write(tmp_path, "s", "fit_all", seed, [(0, 0.1), (1000, a - 0.3 * (seed == 0))])
+        (tmp_path / f"s__PointMaze_UMaze-v3__goalgan__s{seed}.json").write_text("{}")
+        (tmp_path / f"s__PointMaze_UMaze-v3__uniform__s{seed}.json").write_text("{}")
+        (tmp_path / f"s__PointMaze_UMaze-v3__fit_all__s{seed}.json").write_text("{}")
+    _write(tmp_path, "s", "oracle", 0, [(0, 0.1), (500, 0.2)])  # running (no JSON): left out
+    groups = agg.load_groups(str(tmp_path), "coverage", finished_only=True)
+    assert ("s", "PointMaze_UMaze-v3", "oracle") not in groups
+    table = agg.headline_table(groups, [dict(title="T", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
+                                             methods=["goalgan", "uniform", "fit_all", "oracle"], command="cmd")])
+    row = table.splitlines()[2]
+    assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
+    assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
+    assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
