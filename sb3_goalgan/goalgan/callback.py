@@ -2,14 +2,22 @@
 
 Every outer iteration (``steps_per_iteration`` env steps of the learner):
 
-1. label the goals of the current set as GOID or not, from the training episodes that targeted them
-   and/or from ``n_rollouts`` extra evaluation rollouts per goal (counted as env steps);
+1. label the goals of the current set as GOID or not (``label_source``): from the training episodes that
+   targeted them and/or from ``n_rollouts`` extra evaluation rollouts per goal (counted as env steps), or from a
+   goal-success model pooled over nearby goals that costs no env steps (``label_source="predictor"``,
+   :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`);
 2. train the GAN on the labelled goals (skipped, and logged, when no goal is GOID: normal early and late);
 3. add GOID goals to the goal buffer (de-duplicated by ``coll_eps``);
 4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds) and 1/3 from the
    buffer, and push it to every env copy with ``env_method("set_goals", ...)``.
 
-The baselines run through the same loop, chosen by ``method``:
+Opt-in additions: when the GOID share stays low (``stall_patience``), the next set is rejection-sampled on the
+success model from widely perturbed GAN / buffer goals, so that the curriculum keeps moving toward unsolved goals;
+``replay_old_fraction`` keeps a share of old, mastered goals in every set against forgetting.
+
+How each set is chosen is the method's :class:`~sb3_goalgan.goalgan.samplers.GoalSampler` (one class per method,
+registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run through the same loop, chosen by
+``method``:
 
 - ``goalgan``: the above;
 - ``fit_all``: the GAN trained on every attempted goal, without GOID labels (the paper's ablation);
@@ -41,31 +49,34 @@ from sb3_goalgan.goalgan.labels import (
     difficulty_labels,
     success_per_goal,
 )
+from sb3_goalgan.goalgan.samplers import GoalSampler, make_sampler, registered_methods, sampler_class
+from sb3_goalgan.goalgan.success_model import KernelSuccessModel, brier_score
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.base import check_goals, make_registered_env
 from sb3_goalgan.goals.coverage import evaluate_coverage
 
-METHODS = ("goalgan", "fit_all", "uniform", "uniform_feasible", "uniform_l2", "oracle")
-LABEL_SOURCES = ("rollouts", "episodes", "both")
+#: The registered goal-sampling methods (:mod:`sb3_goalgan.goalgan.samplers`), the paper's first.
+METHODS = registered_methods()
+LABEL_SOURCES = ("rollouts", "episodes", "both", "predictor")
 GOAL_NOISE_SCALES = ("bounds", "spread")
-_GAN_METHODS = ("goalgan", "fit_all")
-# Only Goal GAN chooses goals by their labels; the other methods get labels from their training episodes alone
-# (free, for the logs), so that no baseline pays env steps for labelling rollouts it does not use.
-_LABEL_ROLLOUT_METHODS = ("goalgan",)
 
 
 class GoalGANCallback(BaseCallback):
     """Automatic goal curriculum for any SB3 learner whose env copies are wrapped in
     :class:`~sb3_goalgan.goalgan.wrapper.GoalCurriculumWrapper`.
 
-    :param method: one of :data:`METHODS` (Goal GAN or a baseline of the paper)
+    :param method: one of :data:`METHODS` (Goal GAN or a baseline of the paper): the name of a registered
+        :class:`~sb3_goalgan.goalgan.samplers.GoalSampler`
     :param n_goals: size of the goal set pushed each outer iteration
     :param steps_per_iteration: learner env steps per outer iteration
     :param r_min: lower success bound of a GOID goal (paper: 0.1)
     :param r_max: upper success bound of a GOID goal (paper: 0.9)
     :param n_rollouts: extra labelling rollouts per goal (0: label from training episodes only)
-    :param label_source: ``"rollouts"``, ``"episodes"`` or ``"both"`` (pooled outcomes); Goal GAN's only: the
-        baselines, which do not choose goals by label, label from their training episodes (free, logged only)
+    :param label_source: ``"rollouts"``, ``"episodes"``, ``"both"`` (pooled outcomes) or ``"predictor"``: the
+        success model's estimate (below), which pools the training episodes of nearby goals, so that GOID labels
+        (Sec. 4.1, Eq. 3) are graded rather than 0 / 1/2 / 1 from a goal's own few attempts, at no env steps.
+        Goal GAN's only: the baselines, which do not choose goals by label, label from their training episodes
+        (free, logged only)
     :param gan_iterations: GAN minibatch steps per outer iteration (original code: 200-300)
     :param init_gan_iterations: GAN steps of the initial fit to goals the untrained policy reaches
     :param init_episodes: episodes of the untrained policy whose achieved goals initialise the GAN
@@ -91,6 +102,23 @@ class GoalGANCallback(BaseCallback):
     :param gan_kwargs: passed to :class:`~sb3_goalgan.goalgan.gan.GoalGAN` (noise_dim, hidden sizes, a, b, c,
         lr, batch_size)
     :param adapter_kwargs: passed to the label env's adapter (e.g. a fixed start)
+    :param success_model_kwargs: passed to :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`
+        (``bandwidth``, ``max_records``, ``prior_weight``, ``prior_mean``, ``min_support``). The model is trained on
+        every finished training episode (and labelling rollout) whatever the label source; where labelling
+        rollouts run, its predictions are scored against them (``curriculum/success_model_brier``)
+    :param stall_patience: after this many consecutive outer iterations with a GOID share below
+        ``stall_threshold``, the next set is drawn from ``stall_candidates`` x as many candidates (the method's
+        goals and buffer goals plus Gaussian noise of ``stall_noise_std``), kept where the success model rates them
+        GOID: rejection sampling on the model, not on rollouts. Without it, a curriculum whose goals all became too
+        easy stops training the GAN (no positives, Eq. 4) and idles. 0 (default): off. Only for methods that follow
+        the policy's frontier (the GAN ones)
+    :param stall_threshold: GOID share below which an outer iteration counts as stalled
+    :param stall_noise_std: std of the stall candidates' noise, in units of ``goal_noise_scale`` (wider than
+        ``goal_noise_std``: it must reach past the frontier the GAN no longer follows)
+    :param stall_candidates: candidates per goal of a stalled iteration's set
+    :param replay_old_fraction: share of every goal set replayed from old goals, every labelled goal that was GOID
+        or too easy (de-duplicated by ``coll_eps``), as the original rllab-curriculum code replays old goals: the
+        policy keeps practising what it has mastered, so coverage does not fall after its peak. 0 (default): off
     :param seed: seeds the GAN, the buffer and the goal sampling
     :param plot_dir: if set, one goal-space picture per outer iteration is written there (walls / feasible region
         and the labelled goals coloured too easy / GOID / too hard, the paper's Fig. 2 without the coverage map)
@@ -114,6 +142,12 @@ class GoalGANCallback(BaseCallback):
         goal_noise_std: float = 0.1,
         goal_noise_scale: str = "bounds",
         oracle_max_batches: int = 5,
+        success_model_kwargs: dict[str, Any] | None = None,
+        stall_patience: int = 0,
+        stall_threshold: float = 0.1,
+        stall_noise_std: float = 0.3,
+        stall_candidates: int = 10,
+        replay_old_fraction: float = 0.0,
         label_env: gym.Env | str | None = None,
         label_deterministic: bool = False,
         gan_kwargs: dict[str, Any] | None = None,
@@ -123,19 +157,20 @@ class GoalGANCallback(BaseCallback):
         verbose: int = 0,
     ):
         super().__init__(verbose)
-        if method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+        method_class = sampler_class(method)  # ValueError for an unknown method
         if label_source not in LABEL_SOURCES:
             raise ValueError(f"unknown label_source {label_source!r}; choose one of {LABEL_SOURCES}")
         if goal_noise_scale not in GOAL_NOISE_SCALES:
             raise ValueError(f"unknown goal_noise_scale {goal_noise_scale!r}; choose one of {GOAL_NOISE_SCALES}")
         check_success_bounds(r_min, r_max)
-        if label_source in ("rollouts", "both") and n_rollouts < 1 and method in _LABEL_ROLLOUT_METHODS:
+        if label_source in ("rollouts", "both") and n_rollouts < 1 and method_class.uses_labels:
             raise ValueError(f"label_source={label_source!r} needs n_rollouts >= 1")
-        if method == "oracle" and n_rollouts < 1:
-            raise ValueError("the oracle estimates success with rollouts: it needs n_rollouts >= 1")
         if not 0.0 <= buffer_fraction < 1.0:
             raise ValueError(f"buffer_fraction must be in [0, 1), got {buffer_fraction}")
+        if not 0.0 <= replay_old_fraction < 1.0:
+            raise ValueError(f"replay_old_fraction must be in [0, 1), got {replay_old_fraction}")
+        if stall_patience < 0 or stall_candidates < 1 or stall_noise_std < 0:
+            raise ValueError("need stall_patience >= 0, stall_candidates >= 1 and stall_noise_std >= 0")
         if n_goals < 1 or steps_per_iteration < 1:
             raise ValueError("n_goals and steps_per_iteration must be >= 1")
         self.method = method
@@ -152,6 +187,12 @@ class GoalGANCallback(BaseCallback):
         self.goal_noise_std = goal_noise_std
         self.goal_noise_scale = goal_noise_scale
         self.oracle_max_batches = oracle_max_batches
+        self.success_model_kwargs = success_model_kwargs or {}
+        self.stall_patience = stall_patience
+        self.stall_threshold = stall_threshold
+        self.stall_noise_std = stall_noise_std
+        self.stall_candidates = stall_candidates
+        self.replay_old_fraction = replay_old_fraction
         self.label_deterministic = label_deterministic
         self.gan_kwargs = gan_kwargs or {}
         self.adapter_kwargs = adapter_kwargs or {}
@@ -162,6 +203,14 @@ class GoalGANCallback(BaseCallback):
         self.rng = np.random.default_rng(seed)
         self.gan: GoalGAN | None = None
         self.buffer: GoalBuffer | None = None
+        #: Old GOID / too-easy goals replayed against forgetting (``replay_old_fraction``).
+        self.old_goals: GoalBuffer | None = None
+        self.success_model: KernelSuccessModel | None = None
+        self.sampler: GoalSampler = make_sampler(method, self)
+        method_class.check_kwargs(self)
+        self.stall_count = 0  # consecutive outer iterations with a GOID share below stall_threshold
+        self._stall_stats: dict[str, float] = {}
+        self._success_model_stats: dict[str, float] = {}
         self.label_env: GoalCurriculumWrapper | None = None
         self.goals: np.ndarray | None = None
         self.iteration = 0
@@ -209,16 +258,19 @@ class GoalGANCallback(BaseCallback):
             if self.seed is not None:
                 self.label_env.reset(seed=self.seed)
         adapter = self.adapter = self.label_env.adapter
-        if self.method in _GAN_METHODS and self.gan is None:
-            self.gan = GoalGAN(adapter.goal_low, adapter.goal_high, seed=self.seed, **self.gan_kwargs)
+        self.sampler.setup()
         if self.buffer is None:
             self.buffer = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
+        if self.old_goals is None:
+            self.old_goals = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
+        if self.success_model is None:
+            self.success_model = KernelSuccessModel(adapter.goal_low, adapter.goal_high, **self.success_model_kwargs)
         if self._pending_state is not None:
             self._apply_state(self._pending_state)
             self._pending_state = None
-        if self.method == "uniform_l2":
-            # The baseline's reward; other methods keep the reward the wrappers were built with.
-            self.training_env.env_method("set_reward_type", "l2")
+        if self.sampler.reward_type is not None:
+            # The baseline's reward (uniform_l2); other methods keep the reward the wrappers were built with.
+            self.training_env.env_method("set_reward_type", self.sampler.reward_type)
 
     def _on_training_start(self) -> None:
         # The outer-iteration clock runs on across learn() calls (chunked training, reset_num_timesteps=False);
@@ -227,10 +279,7 @@ class GoalGANCallback(BaseCallback):
             self._last_iteration_step = self.num_timesteps
         if self.goals is None:
             start = time.perf_counter()
-            if self.method in _GAN_METHODS:
-                assert self.gan is not None
-                achieved = self._achieved_goals_of_current_policy(self.init_episodes)
-                self._check_gan_losses(self.gan.pretrain(achieved, self.init_gan_iterations), "pretraining")
+            self.sampler.initialise()
             self.goals = self._next_goals()
             self.curriculum_seconds += time.perf_counter() - start
         self._push_goals()
@@ -259,19 +308,15 @@ class GoalGANCallback(BaseCallback):
         labels = (self.last_labels == GOID).astype(np.float32)  # the GAN's binary labels (goid_labels)
         goid_fraction = float(labels.mean()) if len(labels) else 0.0
 
-        losses = {"d_loss": np.nan, "g_loss": np.nan}
-        if self.method in _GAN_METHODS:
-            assert self.gan is not None
-            positive = labels if self.method == "goalgan" else np.ones_like(labels)
-            if positive.sum() > 0:
-                losses = self.gan.train(goals, positive, self.gan_iterations)
-                self._check_gan_losses(losses, f"iteration {self.iteration}")
-                self.buffer.add(goals[positive > 0])
-            else:
-                self.logger.record("curriculum/gan_skipped", 1)
-                if self.verbose:
-                    print(f"[GoalGAN] iteration {self.iteration}: no GOID goal, GAN update skipped")
-        self.goals = self._next_goals()
+        losses = self.sampler.update(goals, self.last_labels)
+        if self.replay_old_fraction > 0 and len(goals):
+            assert self.old_goals is not None
+            self.old_goals.add(goals[self.last_labels != TOO_HARD])
+        stalled = False
+        if self.stall_patience > 0 and self.sampler.follows_frontier:
+            self.stall_count = self.stall_count + 1 if goid_fraction < self.stall_threshold else 0
+            stalled = self.stall_count >= self.stall_patience
+        self.goals = self._next_goals(stalled=stalled)
         self._push_goals()
         self.iteration += 1
         self.curriculum_seconds += time.perf_counter() - start
@@ -286,8 +331,15 @@ class GoalGANCallback(BaseCallback):
         self.logger.record("curriculum/too_easy_fraction", too_easy)
         self.logger.record("curriculum/too_hard_fraction", too_hard)
         self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
-        self.label_history.append(dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy,
-                                       too_hard=too_hard, n_labelled=len(labels)))
+        entry = dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy, too_hard=too_hard,
+                     n_labelled=len(labels))
+        if self.label_source == "predictor" or self.stall_patience > 0 or self.replay_old_fraction > 0:
+            # Opt-in features only, so that default runs keep the summaries they had.
+            entry.update({k: v for k, v in self._success_model_stats.items() if np.isfinite(v)})
+            entry.update(self._stall_stats)
+        self.label_history.append(entry)
+        for key, value in {**self._success_model_stats, **self._stall_stats}.items():
+            self.logger.record(f"curriculum/{key}", value)
         self.logger.record("curriculum/n_goals", len(self.goals))
         self.logger.record("curriculum/n_labelled", len(labels))
         self.logger.record("curriculum/buffer_size", len(self.buffer))
@@ -338,11 +390,26 @@ class GoalGANCallback(BaseCallback):
         return np.asarray(result.per_goal, dtype=np.float64)
 
     def _estimate_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
-        """Success rate per goal (NaN where nothing is known), pooled over the chosen label sources."""
+        """Success rate per goal (NaN where nothing is known), pooled over the chosen label sources.
+
+        Every episode outcome trains the success model first; where labelling rollouts run, the model's predictions
+        for the labelled goals are scored against them (Brier score) before they are added to it.
+        """
+        assert self.success_model is not None
         n = len(goals)
         wins = np.zeros(n)
         tries = np.zeros(n)
-        label_source = self.label_source if self.method in _LABEL_ROLLOUT_METHODS else "episodes"
+        if records:
+            self.success_model.add(np.concatenate([r["goal"] for r in records]),
+                                   np.concatenate([r["success"] for r in records]))
+        label_source = self.label_source if self.sampler.uses_labels else "episodes"
+        predicted = self.success_model.predict(goals) if n else np.zeros(0)
+        self._success_model_stats = {
+            "success_model_mean": float(predicted.mean()) if n else float("nan"),
+            "success_model_records": float(len(self.success_model)),
+        }
+        if label_source == "predictor":
+            return self.success_model.estimate(goals)
         if label_source in ("episodes", "both"):
             ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
             ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
@@ -351,7 +418,11 @@ class GoalGANCallback(BaseCallback):
             wins += np.nan_to_num(rate) * counts
             tries += counts
         if label_source in ("rollouts", "both"):
-            wins += self._rollout_success(goals) * self.n_rollouts
+            observed = self._rollout_success(goals)
+            self._success_model_stats["success_model_brier"] = brier_score(predicted, observed)
+            self._success_model_stats["success_model_observed_mean"] = float(observed.mean()) if n else float("nan")
+            self.success_model.add(goals, observed, self.n_rollouts)
+            wins += observed * self.n_rollouts
             tries += self.n_rollouts
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(tries > 0, wins / np.maximum(tries, 1), np.nan)
@@ -375,40 +446,43 @@ class GoalGANCallback(BaseCallback):
         env.pop_episode_records()
         return np.stack(achieved)
 
-    def _next_goals(self) -> np.ndarray:
-        adapter = self.adapter
-        if self.method in ("uniform", "uniform_l2"):
-            return adapter.sample_uniform(self.rng, self.n_goals)
-        if self.method == "uniform_feasible":
-            return adapter.sample_feasible(self.rng, self.n_goals)
-        if self.method == "oracle":
-            return self._oracle_goals()
-        assert self.gan is not None and self.buffer is not None
-        n_old = min(int(round(self.buffer_fraction * self.n_goals)), len(self.buffer))
-        new = self.gan.sample(self.n_goals - n_old)
-        if self.goal_noise_std > 0:
-            if self.goal_noise_scale == "spread":
-                scale = (self.buffer.goals if len(self.buffer) >= 2 else new).std(axis=0)
-            else:
-                scale = 0.5 * (adapter.goal_high - adapter.goal_low)
-            new = new + self.rng.normal(size=new.shape).astype(np.float32) * self.goal_noise_std * scale
-        goals = np.concatenate([new, self.buffer.sample(n_old)])
-        return np.clip(goals, adapter.goal_low, adapter.goal_high).astype(np.float32)
+    def _next_goals(self, stalled: bool = False) -> np.ndarray:
+        """The next goal set: the method's goals (or, ``stalled``, goals rejection-sampled on the success model) and
+        a share ``replay_old_fraction`` of old goals."""
+        assert self.old_goals is not None
+        n_old = int(round(self.replay_old_fraction * self.n_goals)) if len(self.old_goals) else 0
+        self._stall_stats = {}
+        main = self._stall_goals(self.n_goals - n_old) if stalled else self.sampler.sample(self.n_goals - n_old)
+        if self.stall_patience > 0:
+            self._stall_stats.update(stall_action=float(stalled), stall_count=float(self.stall_count))
+        if self.replay_old_fraction > 0:
+            self._stall_stats["replayed_old"] = float(n_old)
+        if n_old == 0:
+            return main
+        return np.concatenate([main, self.old_goals.sample(n_old)]).astype(np.float32)
 
-    def _oracle_goals(self) -> np.ndarray:
-        kept: list[np.ndarray] = []
-        candidates = None
-        for _ in range(self.oracle_max_batches):
-            candidates = self.adapter.sample_feasible(self.rng, self.n_goals)
-            success = self._rollout_success(candidates)
-            kept.append(candidates[(success >= self.r_min) & (success <= self.r_max)])
-            if sum(len(k) for k in kept) >= self.n_goals:
-                break
-        goals = np.concatenate(kept)
-        if len(goals) == 0:  # nothing of intermediate difficulty found: train on the last candidates
-            assert candidates is not None
-            return candidates
-        return goals[: self.n_goals]
+    def _stall_goals(self, n: int) -> np.ndarray:
+        """``n`` goals for a stalled curriculum: of ``stall_candidates * n`` candidates (the method's goals and
+        goal-buffer goals, plus noise of ``stall_noise_std``), those the success model rates GOID, in random order;
+        if too few, the candidates whose predicted success is closest to the middle of [r_min, r_max].
+
+        Candidates far from every attempted goal get the model's prior (0.5, GOID), so the frontier just past the
+        mastered region, where the policy was never sent, is what a stalled set is made of."""
+        assert self.success_model is not None
+        candidates = self.sampler.candidates(self.stall_candidates * n, self.stall_noise_std)
+        candidates = candidates[np.isfinite(candidates).all(axis=1)]  # a diverged GAN's NaN goals
+        if len(candidates) == 0:
+            return self.sampler.sample(n)
+        p = self.success_model.predict(candidates)
+        goid = np.flatnonzero((p >= self.r_min) & (p <= self.r_max))
+        order = self.rng.permutation(goid)
+        if len(order) < n:
+            rest = np.setdiff1d(np.arange(len(candidates)), goid)
+            rest = rest[np.argsort(np.abs(p[rest] - 0.5 * (self.r_min + self.r_max)), kind="stable")]
+            order = np.concatenate([order, rest])
+        # Logged as curriculum/stall_model_goid_fraction: how much of the candidates' space the model rates GOID.
+        self._stall_stats["stall_model_goid_fraction"] = float(len(goid) / len(candidates))
+        return candidates[order[:n]].astype(np.float32)
 
     def _push_goals(self) -> None:
         assert self.goals is not None
@@ -481,6 +555,10 @@ class GoalGANCallback(BaseCallback):
             "label_history": list(self.label_history),
             "last_iteration_step": self._last_iteration_step,
             "episode_records": list(self._carried_records),
+            "sampler": self.sampler.state_dict(),
+            "success_model": None if self.success_model is None else self.success_model.state_dict(),
+            "old_goals": None if self.old_goals is None else self.old_goals.state_dict(),
+            "stall_count": self.stall_count,
         }
 
     def _apply_state(self, state: dict[str, Any]) -> None:
@@ -500,6 +578,15 @@ class GoalGANCallback(BaseCallback):
         self.label_history = list(state.get("label_history", []))
         self._last_iteration_step = state.get("last_iteration_step", 0)
         self._carried_records = list(state.get("episode_records", []))
+        # Saved by later versions only: older checkpoints resume with an empty success model / old-goal buffer.
+        self.sampler.load_state_dict(state.get("sampler", {}))
+        if state.get("success_model") is not None:
+            assert self.success_model is not None
+            self.success_model.load_state_dict(state["success_model"])
+        if state.get("old_goals") is not None:
+            assert self.old_goals is not None
+            self.old_goals.load_state_dict(state["old_goals"])
+        self.stall_count = int(state.get("stall_count", 0))
 
     def save(self, path: str) -> None:
         th.save(self.state_dict(), path)
@@ -507,7 +594,7 @@ class GoalGANCallback(BaseCallback):
     def load(self, path: str) -> None:
         """Load a saved curriculum; applied now if the callback is set up, else when training starts."""
         state = th.load(path, weights_only=False)
-        if (self.gan is None and self.method in _GAN_METHODS) or self.buffer is None:
+        if self.buffer is None or self.success_model is None:  # not set up yet (_init_callback builds both)
             self._pending_state = state
         else:
             self._apply_state(state)
