@@ -7,8 +7,8 @@ rl-zoo3 (which patches gymnasium globally): that happens only in :mod:`sb3_goalg
 
 import sb3_goalgan.envs  # noqa: F401  (registers the point-mass ids)
 from sb3_goalgan.demos import Demonstrations, make_expert, record_demonstrations
-from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
-from sb3_goalgan.goalgan import GoalBuffer, GoalCurriculumWrapper, GoalGAN, GoalGANCallback
+from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL, GoalGAILMixin, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
+from sb3_goalgan.goalgan import GoalBuffer, GoalCurriculumWrapper, GoalGAN, GoalGANCallback, KernelSuccessModel
 from sb3_goalgan.goals import CoverageEvalCallback, evaluate_coverage, make_adapter
 
 __version__ = "0.1.0"
@@ -20,8 +20,13 @@ __all__ = [
     "GoalBuffer",
     "GoalCurriculumWrapper",
     "GoalGAIL",
+    "GoalGAILMixin",
+    "GoalGAILSAC",
+    "GoalGAILTD3",
+    "GoalGAILTQC",
     "GoalGAN",
     "GoalGANCallback",
+    "KernelSuccessModel",
     "evaluate_coverage",
     "make_adapter",
     "make_expert",

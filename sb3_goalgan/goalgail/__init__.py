@@ -1,4 +1,5 @@
-"""goalGAIL (Ding, Florensa, Phielipp, Abbeel, NeurIPS 2019) on Stable-Baselines3's DDPG."""
+"""goalGAIL (Ding, Florensa, Phielipp, Abbeel, NeurIPS 2019) on Stable-Baselines3's DDPG, TD3, SAC and sb3-contrib's
+TQC."""
 
 from sb3_goalgan.goalgail.buffers import DemoHerReplayBuffer, GoalTransitionBatch
 from sb3_goalgan.goalgail.discriminator import (
@@ -8,12 +9,17 @@ from sb3_goalgan.goalgail.discriminator import (
     gail_reward,
     gradient_penalty,
 )
-from sb3_goalgan.goalgail.goalgail import GoalGAIL
+from sb3_goalgan.goalgail.goalgail import GoalGAIL, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
+from sb3_goalgan.goalgail.mixin import GoalGAILMixin
 
 __all__ = [
     "DemoHerReplayBuffer",
     "GoalDiscriminator",
     "GoalGAIL",
+    "GoalGAILMixin",
+    "GoalGAILSAC",
+    "GoalGAILTD3",
+    "GoalGAILTQC",
     "GoalRewardNet",
     "GoalTransitionBatch",
     "discriminator_loss",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import os
 import warnings
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -77,6 +78,12 @@ class DemoHerReplayBuffer(HerReplayBuffer):
     Rewards of relabelled transitions (agent and demonstrations) are recomputed with the env's
     ``compute_reward`` in **one** ``env_method`` call per :meth:`sample` (agent rows and demo rows together),
     since with a ``SubprocVecEnv`` every call is a round trip.
+
+    Two attributes connect the buffer to a goalGAIL learner (set by :class:`~sb3_goalgan.goalgail.GoalGAILMixin`,
+    not constructor arguments): ``sample_hook``, a callable that every batch returned by :meth:`sample` goes
+    through (the learner's discriminator reward, and its behaviour-cloning rows; not pickled), and
+    ``batch_size_includes_demos``: if True, ``sample(n)`` returns ``n`` rows in all, ``n - n_demo_samples`` of them
+    agent rows, so that an SB3 ``train`` asked for ``batch_size`` rows gets that many (TQC reshapes with it).
 
     :param buffer_size: Max number of agent transitions (per env) in the buffer
     :param observation_space: Dict observation space with ``observation``, ``achieved_goal``, ``desired_goal``
@@ -160,12 +167,24 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         self.demo_batch_size = demo_batch_size
         self.demo_relabel_prob = demo_relabel_prob
         self.relabel_done = relabel_done
+        self.sample_hook: Callable[[DictReplayBufferSamples], DictReplayBufferSamples] | None = None
+        self.batch_size_includes_demos = False
         self.success_reward = success_reward
         self.demonstrations: Demonstrations | None = None
         self.set_demonstrations(demonstrations)
         # Flat indices of the sampleable agent transitions (ep_length > 0), cached: SB3 rescans the whole
         # (buffer_size, n_envs) array on every sample, which dominates sampling for a 1e6 buffer.
         self._valid_indices: np.ndarray | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The sample hook is a method of the model (not pickled with the buffer; the model sets it again).
+        state = super().__getstate__()
+        state["sample_hook"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # (buffers pickled before these attributes existed)
+        super().__setstate__({"sample_hook": None, "batch_size_includes_demos": False, **state})
 
     def add(  # type: ignore[override]
         self,
@@ -356,19 +375,26 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         )
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
-        """Sample ``batch_size`` agent transitions plus :attr:`n_demo_samples` demonstration transitions.
+        """Sample ``batch_size`` agent transitions plus :attr:`n_demo_samples` demonstration transitions
+        (``batch_size`` rows in all with ``batch_size_includes_demos``), passed through ``sample_hook`` if set.
 
         The demonstration rows are the last :attr:`n_demo_samples` rows of the returned batch.
 
-        :param batch_size: Number of agent transitions
+        :param batch_size: Number of agent transitions (of rows with ``batch_size_includes_demos``)
         :param env: Associated VecNormalize to normalize the observations/rewards when sampling
-        :return: Samples of ``batch_size + n_demo_samples`` rows
+        :return: Samples of ``batch_size + n_demo_samples`` rows (``batch_size`` with ``batch_size_includes_demos``)
         """
-        parts = [self._gather_agent(batch_size, with_rewards=True)]
+        n_agent = batch_size - self.n_demo_samples if self.batch_size_includes_demos else batch_size
+        if n_agent < 1:
+            raise ValueError(
+                f"sample({batch_size}) leaves no agent rows next to the {self.n_demo_samples} demonstration rows"
+            )
+        parts = [self._gather_agent(n_agent, with_rewards=True)]
         if self.n_demo_samples > 0:
             parts.append(self._gather_demos(self.n_demo_samples))
         self._compute_rewards(parts)
-        return self._to_samples(parts, env)
+        samples = self._to_samples(parts, env)
+        return samples if self.sample_hook is None else self.sample_hook(samples)
 
     def sample_discriminator(
         self, n_agent: int, n_expert: int, env: VecNormalize | None = None

@@ -1,880 +1,104 @@
-"""goalGAIL: DDPG + HER + goal-conditioned GAIL with expert relabelling.
+"""goalGAIL on SB3's DDPG, TD3, SAC and sb3-contrib's TQC: one :class:`~sb3_goalgan.goalgail.mixin.GoalGAILMixin`.
 
 Ding, Florensa, Phielipp, Abbeel, "Goal-conditioned Imitation Learning", NeurIPS 2019
-(https://arxiv.org/abs/1906.05838), Algorithm 1. One class, several modes (``mode=``):
+(https://arxiv.org/abs/1906.05838), Algorithm 1. One class per learner, several modes (``mode=``):
 
 ==============  =====================  ==================  ====================  ========================
 mode            agent HER relabelling  demos in the batch  discriminator reward  behaviour cloning loss
 ==============  =====================  ==================  ====================  ========================
 ``goalgail``    yes                    yes (relabelled)    yes                   no
 ``gail``        no (p = 0)             yes (relabelled)    yes                   no
-``her``         yes                    no                  no                    no (= SB3 DDPG + HER)
+``her``         yes                    no                  no                    no (= SB3 learner + HER)
 ``her_bc``      yes                    yes (relabelled)    no                    yes, with Q-filter [1]
 ==============  =====================  ==================  ====================  ========================
 
 [1] Nair, McGrew, Andrychowicz, Zaremba, Abbeel, "Overcoming Exploration in Reinforcement Learning with
 Demonstrations", ICRA 2018.
+
+:class:`GoalGAIL` is the paper's learner (DDPG); :class:`GoalGAILTD3`, :class:`GoalGAILSAC` and
+:class:`GoalGAILTQC` (what SB3 users pick for Fetch: rl-zoo3's FetchPickAndPlace config is TQC + HER) run the same
+parts. None of them has a ``train`` loop of its own: the learner's SB3 ``train`` runs unchanged, goalGAIL enters
+through the replay buffer's sample hook, a discriminator step before it, and a gradient hook on the actor's
+optimiser (see :mod:`sb3_goalgan.goalgail.mixin`). The constructors take the learner's own arguments first, in
+its order, then the goalGAIL ones (keyword only).
 """
 
 from __future__ import annotations
 
-import io
-import json
-import math
-import numbers
-import os
-import pathlib
-import warnings
-import zipfile
-from collections.abc import Callable, Iterable, Sequence
-from typing import Any, TypeVar
+from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
-from gymnasium import spaces
-from stable_baselines3 import DDPG
-from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.save_util import load_from_zip_file, open_path
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import get_device, polyak_update
-from stable_baselines3.common.vec_env import VecEnv
-from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
-from stable_baselines3.td3.policies import TD3Policy
-from torch import nn
-from torch.nn import functional as F
+from sb3_contrib import TQC
+from sb3_contrib.tqc.policies import MultiInputPolicy as TQCMultiInputPolicy
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
+from stable_baselines3.td3.policies import MultiInputPolicy as TD3MultiInputPolicy
 
-from sb3_goalgan.demos.dataset import DemonstrationError, Demonstrations
-from sb3_goalgan.goalgail.buffers import DemoHerReplayBuffer, as_demonstrations
-from sb3_goalgan.goalgail.discriminator import (
-    DISC_INPUTS,
-    GAIL_REWARDS,
-    GoalDiscriminator,
-    discriminator_loss,
-    gail_reward,
-)
+from sb3_goalgan.goalgail.mixin import DISCRIMINATOR_MEMBER, MODES, GoalGAILMixin
 
-SelfGoalGAIL = TypeVar("SelfGoalGAIL", bound="GoalGAIL")
-
-MODES = ("goalgail", "gail", "her", "her_bc")
-REWARD_COMBINES = ("mix", "add")
-WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
-# Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
-_OWN_BUFFER_KWARGS = ("demo_batch_size", "demo_relabel_prob")
+__all__ = [
+    "DISCRIMINATOR_MEMBER",
+    "LEARNERS",
+    "MODES",
+    "GoalGAIL",
+    "GoalGAILMixin",
+    "GoalGAILSAC",
+    "GoalGAILTD3",
+    "GoalGAILTQC",
+]
 
 
-def _fused_adam_available(device: th.device) -> bool:
-    """PyTorch's fused Adam runs on CPU (torch >= 2.4) and CUDA; other devices keep the default Adam."""
-    return device.type in ("cpu", "cuda")
-
-
-class GoalGAIL(DDPG):
-    """goalGAIL (Ding et al. 2019) on top of SB3's DDPG; every DDPG argument keeps its meaning.
-
-    Each gradient step trains the critic and actor on ``batch_size`` agent transitions (HER-relabelled)
-    plus ``demo_batch_size`` demonstration transitions relabelled with their own future achieved goals
-    (expert relabelling, Sec. 4.2). In the ``goalgail`` and ``gail`` modes the reward of every row is
-    replaced, at sample time and with the current discriminator, by
-
-    * ``gail_reward_combine="add"`` (the released code, the default): ``r = r_env + delta * f(D)``
-    * ``gail_reward_combine="mix"`` (Algorithm 1 of the paper): ``r = (1 - delta) * r_env + delta * f(D)``
-
-    where ``f(D) = clip(gail_reward_scale * f_kind(D(s, a|s', g)))`` and ``delta`` is annealed so the agent can
-    outgrow the demonstrator. An annealing **epoch** is ``anneal_every`` environment steps, counted over all
-    envs (``num_timesteps``): ``k = num_timesteps // anneal_every``; ``delta_k = gail_weight * decay**k``
-    (``exponential``), ``gail_weight * max(0, 1 - k / gail_weight_anneal_epochs)`` (``linear``),
-    ``gail_weight`` (``constant``), or ``schedule(k)`` for a callable.
-
-    ``"add"`` is the default because it is the one that learned in a small budget. FetchReach-v4, 10 scripted
-    demos, 2500 env steps, 2 seeds, deterministic success over 20 episodes (``benchmarks/goalgail_tuning.py``,
-    ``benchmarks/results/goalgail/tuning_fetchreach.md``): ``add`` + VecNormalize 1.00 / 1.00, ``mix`` +
-    VecNormalize 0.35 / 0.35, without VecNormalize ``add`` 0.00 / 0.20 and ``mix`` 0.00 / 0.00 (HER alone with
-    VecNormalize: 1.00 / 1.00; FetchReach needs no demos: the check shows ``mix`` slowing learning down, not
-    ``add`` speeding it up). With ``mix`` and delta_0 = 1 the sparse env reward is switched off at first
-    (weight 1 - delta), so the agent learns only from f(D) until delta has decayed. Normalise the observations
-    (``VecNormalize(norm_obs=True, norm_reward=False)``, the counterpart of the original's normaliser): without
-    it neither combination learned.
-
-    The discriminator is trained ``n_disc_updates`` times every ``disc_train_freq`` gradient steps, on fresh
-    balanced batches (``disc_batch_size`` agent and as many expert transitions, both relabelled like the
-    policy batches, no reward computation), with BCE (expert = 1) plus a gradient penalty.
-
-    :param policy: The policy model to use (``MultiInputPolicy``)
-    :param env: The environment (a goal env with Dict observations)
-    :param demonstrations: Expert episodes: a :class:`~sb3_goalgan.demos.Demonstrations`, the path of its
-        ``.npz``, or None (only for ``mode="her"``). Validated against the env's spaces. They may also be
-        passed as ``replay_buffer_kwargs=dict(demonstrations=...)``. They are saved with the model.
-    :param mode: ``"goalgail"``, ``"gail"``, ``"her"`` or ``"her_bc"`` (see the module docstring)
-    :param demo_batch_size: Demonstration transitions added to every gradient step's batch (96 as the
-        original next to 256 agent transitions); 0 to keep demos out of the DDPG update. They are sampled with
-        replacement: more than there are demonstration transitions is allowed, with a warning
-    :param demo_relabel_prob: Probability of relabelling a demonstration with a future achieved goal (0.8)
-    :param disc_input: ``"s_s_g"`` (state-only D(s, s', g), the original's released configs) or ``"s_a_g"``
-    :param disc_net_arch: Discriminator hidden layers (256, 256)
-    :param disc_activation_fn: Discriminator hidden activation (tanh)
-    :param disc_use_achieved_goal: State s = concat(observation, achieved_goal) (True) or the observation
-    :param disc_normalize_input: Standardise the discriminator inputs with running statistics of its training
-        batches (clip 5), as the original's inputs went through HER's normaliser; needed for the gradient
-        penalty to leave D room to separate raw inputs that differ by centimetres
-    :param disc_learning_rate: Adam learning rate of the discriminator (1e-3, TF's default used originally)
-    :param disc_grad_penalty: Gradient penalty coefficient lambda (10)
-    :param n_disc_updates: Discriminator updates per trigger
-    :param disc_train_freq: Trigger the discriminator updates every this many gradient steps. The original
-        trains 20 times per cycle of 40 gradient steps: ``n_disc_updates=1, disc_train_freq=2`` (the default)
-        keeps that ratio at SB3's default of one gradient step per env step
-    :param disc_batch_size: Agent (and expert) transitions per discriminator update; None: ``demo_batch_size``
-        (or 96 if that is 0)
-    :param gail_reward_kind: f: ``"log_d"`` (log D, the original's default), ``"neg_log_1m_d"`` (-log(1-D)) or
-        ``"logit"``
-    :param gail_reward_scale: Multiplies f(D) (0.1 in the original)
-    :param gail_reward_clip: If set, f(D) (after scaling) is clipped to ``[-clip, clip]``
-    :param gail_reward_combine: ``"add"`` (released code, default) or ``"mix"`` (paper), see above
-    :param gail_weight: delta_0, the initial weight of the discriminator reward
-    :param gail_weight_schedule: ``"exponential"``, ``"linear"``, ``"constant"`` or a callable epoch -> delta
-    :param gail_weight_decay: Per-epoch factor of the exponential schedule (0.9 as in the paper)
-    :param gail_weight_anneal_epochs: Epochs for the linear schedule to reach 0
-    :param anneal_every: Environment steps per annealing epoch (1000: 10 cycles x 2 episodes x 50 steps,
-        one epoch of the original Fetch setup on one worker)
-    :param bc_weight: lambda_bc of the ``her_bc`` mode: actor loss += lambda_bc * (1 / N_D) * sum over demo rows
-        (Q-filtered) of ||pi(s) - a_demo||^2 (Nair et al. use lambda_2 = 1 / N_D, hence the normalisation)
-    :param bc_q_filter: Only clone demo actions the critic rates higher than the policy's, Q(s, a_demo) >
-        Q(s, pi(s)) (Nair et al.'s Q-filter)
-    :param learning_rate: see :class:`~stable_baselines3.DDPG`, and all the following DDPG arguments. One
-        difference in ``policy_kwargs``: without ``optimizer_kwargs`` the actor's and critic's Adam (and the
-        discriminator's) use PyTorch's fused implementation on CPU / CUDA, the same update in one kernel per
-        step (2.7 -> 1.0 ms per step of a 3 x 256 critic on one CPU thread); ``optimizer_kwargs={}`` gives SB3's
-        default Adam
-    :param _init_setup_model: Whether or not to build the networks at the creation of the instance
-
-    Every goalGAIL argument is checked by the constructor (ValueError naming it: finite numbers, probabilities in
-    [0, 1], decay in (0, 1], weights and scales >= 0, counts as ints), and so is the env (a goal env with
-    ``compute_reward``; also by ``set_env`` and ``load``). ``save`` stores the discriminator and its optimiser in
-    a zip member of their own (``goalgail_discriminator.pt``), so that the ``.pth`` entries are DDPG's and
-    ``DDPG.load`` reads a GoalGAIL zip (its policy); ``GoalGAIL.load`` refuses zips of other algorithms.
+class GoalGAIL(GoalGAILMixin, DDPG):
+    """goalGAIL (Ding et al. 2019) on SB3's DDPG, the learner of the paper: ``GoalGAIL(policy, env, <DDPG's
+    arguments>, demonstrations=..., mode=..., <goalGAIL's arguments>)``, see :class:`GoalGAILMixin` for the
+    goalGAIL arguments and :class:`~stable_baselines3.DDPG` for the others. ``mode="her"`` with
+    ``policy_kwargs=dict(optimizer_kwargs={})`` is SB3's DDPG + ``HerReplayBuffer``, bit for bit.
     """
 
-    replay_buffer: DemoHerReplayBuffer | HerReplayBuffer  # type: ignore[assignment]
-
-    def __init__(
-        self,
-        policy: str | type[TD3Policy],
-        env: GymEnv | str,
-        demonstrations: Demonstrations | str | os.PathLike | None = None,
-        mode: str = "goalgail",
-        demo_batch_size: int = 96,
-        demo_relabel_prob: float = 0.8,
-        disc_input: str = "s_s_g",
-        disc_net_arch: Sequence[int] = (256, 256),
-        disc_activation_fn: type[nn.Module] = nn.Tanh,
-        disc_use_achieved_goal: bool = True,
-        disc_normalize_input: bool = True,
-        disc_learning_rate: float = 1e-3,
-        disc_grad_penalty: float = 10.0,
-        n_disc_updates: int = 1,
-        disc_train_freq: int = 2,
-        disc_batch_size: int | None = None,
-        gail_reward_kind: str = "log_d",
-        gail_reward_scale: float = 0.1,
-        gail_reward_clip: float | None = None,
-        gail_reward_combine: str = "add",
-        gail_weight: float = 1.0,
-        gail_weight_schedule: str | Callable[[int], float] = "exponential",
-        gail_weight_decay: float = 0.9,
-        gail_weight_anneal_epochs: int = 10,
-        anneal_every: int = 1000,
-        bc_weight: float = 1.0,
-        bc_q_filter: bool = True,
-        learning_rate: float | Schedule = 1e-3,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 100,
-        batch_size: int = 256,
-        tau: float = 0.005,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 1,
-        gradient_steps: int = 1,
-        action_noise: ActionNoise | None = None,
-        replay_buffer_class: type[ReplayBuffer] | None = None,
-        replay_buffer_kwargs: dict[str, Any] | None = None,
-        optimize_memory_usage: bool = False,
-        n_steps: int = 1,
-        tensorboard_log: str | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
-    ):
-        super().__init__(
-            policy=policy,
-            env=env,
-            learning_rate=learning_rate,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            action_noise=action_noise,
-            replay_buffer_class=replay_buffer_class,
-            replay_buffer_kwargs=replay_buffer_kwargs,
-            optimize_memory_usage=optimize_memory_usage,
-            n_steps=n_steps,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs=policy_kwargs,
-            verbose=verbose,
-            seed=seed,
-            device=device,
-            _init_setup_model=False,
-        )
-        if _fused_adam_available(self.device) and "optimizer_kwargs" not in self.policy_kwargs and (
-            self.policy_kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam
-        ):
-            self.policy_kwargs = {**self.policy_kwargs, "optimizer_kwargs": {"fused": True}}
-        # Demonstrations and our own buffer settings may come through replay_buffer_kwargs (SB3 style); take
-        # them out so that they are stored once (``self.demonstrations``), not pickled twice with the kwargs.
-        self.replay_buffer_kwargs = dict(self.replay_buffer_kwargs)
-        if "demonstrations" in self.replay_buffer_kwargs:
-            from_kwargs = self.replay_buffer_kwargs.pop("demonstrations")
-            if demonstrations is not None and from_kwargs is not None:
-                raise ValueError("demonstrations given twice: as an argument and in replay_buffer_kwargs")
-            demonstrations = demonstrations if demonstrations is not None else from_kwargs
-        for key in _OWN_BUFFER_KWARGS:
-            if key in self.replay_buffer_kwargs:
-                raise ValueError(f"pass {key} to GoalGAIL directly, not in replay_buffer_kwargs")
-
-        self.demonstrations = as_demonstrations(demonstrations)
-        self.mode = mode
-        self.demo_batch_size = demo_batch_size
-        self.demo_relabel_prob = demo_relabel_prob
-        self.disc_input = disc_input
-        self.disc_net_arch = tuple(disc_net_arch)
-        self.disc_activation_fn = disc_activation_fn
-        self.disc_use_achieved_goal = disc_use_achieved_goal
-        self.disc_normalize_input = disc_normalize_input
-        self.disc_learning_rate = disc_learning_rate
-        self.disc_grad_penalty = disc_grad_penalty
-        self.n_disc_updates = n_disc_updates
-        self.disc_train_freq = disc_train_freq
-        self.disc_batch_size = disc_batch_size
-        self.gail_reward_kind = gail_reward_kind
-        self.gail_reward_scale = gail_reward_scale
-        self.gail_reward_clip = gail_reward_clip
-        self.gail_reward_combine = gail_reward_combine
-        self.gail_weight = gail_weight
-        self.gail_weight_schedule = gail_weight_schedule
-        self.gail_weight_decay = gail_weight_decay
-        self.gail_weight_anneal_epochs = gail_weight_anneal_epochs
-        self.anneal_every = anneal_every
-        self.bc_weight = bc_weight
-        self.bc_q_filter = bc_q_filter
-        self.discriminator: GoalDiscriminator | None = None
-        # Argument checks that do not need the env or the demonstrations (again in ``_setup_model``, for the
-        # values ``load`` restores); the defaults are valid, so they pass when ``load`` builds an empty instance.
-        self._check_arguments()
-        if self.env is not None:
-            _check_goal_env(self.env)
-
-        if _init_setup_model:
-            self._setup_model()
-
-    # ------------------------------------------------------------------ setup
-
-    @property
-    def uses_discriminator(self) -> bool:
-        return self.mode in ("goalgail", "gail")
-
-    def _check_arguments(self) -> None:
-        """Check every goalGAIL setting (not DDPG's): finite numbers in their ranges, counts as ints, known names.
-
-        Run by the constructor and again by ``_setup_model``, so that values restored by ``load`` (or passed to it
-        as keyword arguments) are checked too. A bad value raises ValueError naming the argument and the value:
-        NaN weights made the actor and critic NaN without an error, a decay > 1 overflowed in the middle of a run.
-        """
-        _check_choice("mode", self.mode, MODES)
-        _check_choice("disc_input", self.disc_input, DISC_INPUTS)
-        _check_choice("gail_reward_kind", self.gail_reward_kind, GAIL_REWARDS)
-        _check_choice("gail_reward_combine", self.gail_reward_combine, REWARD_COMBINES)
-        if not callable(self.gail_weight_schedule):
-            _check_choice("gail_weight_schedule", self.gail_weight_schedule, WEIGHT_SCHEDULES)
-        _check_int("demo_batch_size", self.demo_batch_size, 0)
-        _check_int("n_disc_updates", self.n_disc_updates, 0)
-        _check_int("disc_train_freq", self.disc_train_freq, 1)
-        _check_int("disc_batch_size", self.disc_batch_size, 1, allow_none=True)
-        _check_int("gail_weight_anneal_epochs", self.gail_weight_anneal_epochs, 1)
-        _check_int("anneal_every", self.anneal_every, 1)
-        for i, units in enumerate(self.disc_net_arch):
-            _check_int(f"disc_net_arch[{i}]", units, 1)
-        _check_number("demo_relabel_prob", self.demo_relabel_prob, 0.0, 1.0)
-        _check_number("disc_learning_rate", self.disc_learning_rate, 0.0, low_open=True)
-        _check_number("disc_grad_penalty", self.disc_grad_penalty, 0.0)
-        _check_number("gail_reward_scale", self.gail_reward_scale, 0.0)
-        if self.gail_reward_clip is not None:
-            _check_number("gail_reward_clip", self.gail_reward_clip, 0.0, low_open=True)
-        # With "mix" delta weighs the env reward by 1 - delta: a convex combination only for delta in [0, 1].
-        _check_number("gail_weight", self.gail_weight, 0.0, 1.0 if self.gail_reward_combine == "mix" else None)
-        _check_number("gail_weight_decay", self.gail_weight_decay, 0.0, 1.0, low_open=True)
-        _check_number("bc_weight", self.bc_weight, 0.0)
-
-    def _check_setup(self) -> None:
-        """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
-        self._check_arguments()
-        _check_goal_observation_space(self.observation_space)
-        if self.mode == "her":
-            if self.demonstrations is not None:
-                warnings.warn("mode='her' uses no demonstrations: the given demonstrations are ignored", stacklevel=3)
-                self.demonstrations = None
-            return
-        if self.demonstrations is None:
-            raise ValueError(f"mode={self.mode!r} needs demonstrations (a Demonstrations or an .npz path)")
-        try:
-            self.demonstrations.validate(self.observation_space, self.action_space)  # type: ignore[arg-type]
-        except DemonstrationError as exc:
-            raise DemonstrationError(f"the demonstrations do not match the env: {exc}") from exc
-        if self.mode == "her_bc":
-            if not self.demonstrations.has_actions:
-                raise ValueError("mode='her_bc' clones demonstrated actions: the demonstrations are state-only")
-            if self.demo_batch_size < 1:
-                raise ValueError("mode='her_bc' needs demo_batch_size >= 1")
-        if self.uses_discriminator and self.disc_input == "s_a_g" and not self.demonstrations.has_actions:
-            raise ValueError("disc_input='s_a_g' needs demonstrations with actions; use disc_input='s_s_g'")
-        n_expert = self._disc_batch_size()
-        n_transitions = self.demonstrations.n_transitions
-        # DemoHerReplayBuffer warns about demo_batch_size; this is the discriminator's own expert batch.
-        if self.uses_discriminator and n_expert > n_transitions and not (
-            self.demonstrations.has_actions and n_expert == self.demo_batch_size
-        ):
-            warnings.warn(
-                f"the discriminator's expert batch ({n_expert} transitions: disc_batch_size={self.disc_batch_size}, "
-                f"demo_batch_size={self.demo_batch_size}) is larger than the {n_transitions} demonstration "
-                "transitions: they are sampled with replacement, so every batch repeats some",
-                stacklevel=3,
-            )
-        if self.replay_buffer_class is not None and not issubclass(self.replay_buffer_class, DemoHerReplayBuffer):
-            raise ValueError(
-                f"mode={self.mode!r} needs a DemoHerReplayBuffer (sub)class, got {self.replay_buffer_class.__name__}"
-            )
-
-    def _setup_model(self) -> None:
-        self._check_setup()
-        if self.replay_buffer_class is None:
-            self.replay_buffer_class = DemoHerReplayBuffer
-        if self.replay_buffer is None and issubclass(self.replay_buffer_class, DemoHerReplayBuffer):
-            # Built here rather than by OffPolicyAlgorithm so that the demonstrations reach the buffer without
-            # being added to self.replay_buffer_kwargs (which is pickled on save). Same arguments as SB3's.
-            kwargs = dict(self.replay_buffer_kwargs)
-            if self.mode == "gail":
-                if kwargs.get("n_sampled_goal", 0) != 0:
-                    raise ValueError("mode='gail' has no agent relabelling: do not set n_sampled_goal")
-                kwargs["n_sampled_goal"] = 0
-            self.replay_buffer = self.replay_buffer_class(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                env=self.env,
-                device=self.device,
-                n_envs=self.n_envs,
-                optimize_memory_usage=self.optimize_memory_usage,
-                demonstrations=self.demonstrations,
-                demo_batch_size=self.demo_batch_size,
-                demo_relabel_prob=self.demo_relabel_prob,
-                **kwargs,
-            )
-        # Seeds, lr schedule, policy (built after the buffer, which draws no random numbers, so the policy's
-        # initial weights are those SB3's DDPG would draw for the same seed).
-        super()._setup_model()
-        if self.uses_discriminator:
-            obs_space = self.observation_space
-            assert isinstance(obs_space, spaces.Dict)
-            state_dim = int(np.prod(obs_space["observation"].shape))
-            if self.disc_use_achieved_goal:
-                state_dim += int(np.prod(obs_space["achieved_goal"].shape))
-            self.discriminator = GoalDiscriminator(
-                state_dim=state_dim,
-                goal_dim=int(np.prod(obs_space["desired_goal"].shape)),
-                action_dim=int(np.prod(self.action_space.shape)),  # type: ignore[arg-type]
-                disc_input=self.disc_input,
-                use_achieved_goal=self.disc_use_achieved_goal,
-                normalize_input=self.disc_normalize_input,
-                net_arch=self.disc_net_arch,
-                activation_fn=self.disc_activation_fn,
-            ).to(self.device)
-            # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module (saved with it,
-            # see ``save``). Fused (else foreach): one update of the six small tensors instead of six (same
-            # arithmetic).
-            fused = _fused_adam_available(self.device)
-            self.discriminator.optimizer = th.optim.Adam(  # type: ignore[assignment]
-                self.discriminator.parameters(), lr=self.disc_learning_rate,
-                **(dict(fused=True) if fused else dict(foreach=True)),
-            )
-        else:
-            self.discriminator = None
-
-    def _disc_batch_size(self) -> int:
-        """Agent (and expert) transitions per discriminator update."""
-        return self.disc_batch_size or self.demo_batch_size or 96
-
-    # ------------------------------------------------------------------ reward
-
-    def current_gail_weight(self) -> float:
-        """delta for the current annealing epoch ``k = num_timesteps // anneal_every``.
-
-        :raises ValueError: if a callable ``gail_weight_schedule`` returns a weight that is not finite and >= 0
-        """
-        epoch = self.num_timesteps // self.anneal_every
-        schedule = self.gail_weight_schedule
-        if callable(schedule):
-            delta = float(schedule(epoch))
-            if not (math.isfinite(delta) and delta >= 0.0):
-                raise ValueError(f"gail_weight_schedule returned {delta} for epoch {epoch}: must be finite and >= 0")
-            return delta
-        if schedule == "constant":
-            return float(self.gail_weight)
-        if schedule == "exponential":
-            return float(self.gail_weight * self.gail_weight_decay**epoch)
-        return float(self.gail_weight * max(0.0, 1.0 - epoch / max(self.gail_weight_anneal_epochs, 1)))
-
-    def discriminator_reward(self, data: DictReplayBufferSamples) -> th.Tensor:
-        """Scaled (and clipped) f(D(s, a|s', g)) for every row of a batch, without gradient."""
-        assert self.discriminator is not None
-        with th.no_grad():
-            logits = self.discriminator.logits(data.observations, data.next_observations, data.actions)
-            reward = self.gail_reward_scale * gail_reward(logits, self.gail_reward_kind)
-            if self.gail_reward_clip is not None:
-                reward = reward.clamp(-self.gail_reward_clip, self.gail_reward_clip)
-        return reward
-
-    def _combine_rewards(self, env_reward: th.Tensor, disc_reward: th.Tensor, delta: float) -> th.Tensor:
-        if self.gail_reward_combine == "mix":
-            return (1.0 - delta) * env_reward + delta * disc_reward
-        return env_reward + delta * disc_reward
-
-    # ------------------------------------------------------------------ training
-
-    def _train_discriminator(self, n_updates: int) -> dict[str, float]:
-        """``n_updates`` Adam steps on fresh balanced agent / expert batches; returns averaged statistics."""
-        assert self.discriminator is not None and isinstance(self.replay_buffer, DemoHerReplayBuffer)
-        n = self._disc_batch_size()
-        sums: dict[str, float] = {}
-        for _ in range(n_updates):
-            agent, expert = self.replay_buffer.sample_discriminator(n, n, env=self._vec_normalize_env)
-            gen_x = self.discriminator.make_input(agent.observations, agent.next_observations, agent.actions)
-            exp_x = self.discriminator.make_input(expert.observations, expert.next_observations, expert.actions)
-            self.discriminator.update_normalizer(th.cat([exp_x, gen_x]))
-            loss, stats = discriminator_loss(self.discriminator, exp_x, gen_x, self.disc_grad_penalty)
-            self.discriminator.optimizer.zero_grad()
-            loss.backward()
-            self.discriminator.optimizer.step()
-            for key, value in stats.items():
-                sums[key] = sums.get(key, 0.0) + value
-        return {key: value / max(n_updates, 1) for key, value in sums.items()}
-
-    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        """TD3/DDPG update (same operations and random draws as SB3's ``TD3.train``) plus, depending on the
-        mode, discriminator updates, the discriminator reward and the behaviour-cloning loss."""
-        self.policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-
-        use_disc = self.discriminator is not None
-        n_demo = self.replay_buffer.n_demo_samples if isinstance(self.replay_buffer, DemoHerReplayBuffer) else 0
-        delta = self.current_gail_weight() if use_disc else 0.0
-        actor_losses, critic_losses, bc_losses, bc_accept, gail_rewards = [], [], [], [], []
-        disc_stats: list[dict[str, float]] = []
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            if use_disc and self.n_disc_updates > 0 and self._n_updates % self.disc_train_freq == 0:
-                disc_stats.append(self._train_discriminator(self.n_disc_updates))
-
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
-            rewards = replay_data.rewards
-            if use_disc:
-                # Sample-time reward with the *current* discriminator (Algorithm 1), before the critic target.
-                disc_reward = self.discriminator_reward(replay_data)
-                gail_rewards.append(disc_reward.mean().item())
-                rewards = self._combine_rewards(rewards, disc_reward, delta)
-
-            with th.no_grad():
-                noise = replay_data.actions.clone().data.normal_(0, self.target_policy_noise)
-                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                next_actions = (self.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
-                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
-                next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
-                target_q_values = rewards + (1 - replay_data.dones) * discounts * next_q_values
-
-            current_q_values = self.critic(replay_data.observations, replay_data.actions)
-            critic_loss = sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
-            assert isinstance(critic_loss, th.Tensor)
-            critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
-
-            if self._n_updates % self.policy_delay == 0:
-                pi = self.actor(replay_data.observations)
-                actor_loss = -self.critic.q1_forward(replay_data.observations, pi).mean()
-                if self.mode == "her_bc" and n_demo > 0:
-                    bc_loss, accepted = self._bc_loss(replay_data, pi, n_demo)
-                    actor_loss = actor_loss + self.bc_weight * bc_loss
-                    bc_losses.append(bc_loss.item())
-                    bc_accept.append(accepted)
-                actor_losses.append(actor_loss.item())
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self.actor.optimizer.step()
-
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-                polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
-                polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
-
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        if len(actor_losses) > 0:
-            self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        if use_disc:
-            self.logger.record("train/gail_weight", delta)
-            if gail_rewards:
-                self.logger.record("train/gail_reward_mean", np.mean(gail_rewards))
-            for key in disc_stats[0] if disc_stats else ():
-                self.logger.record(f"train/{key}", np.mean([s[key] for s in disc_stats]))
-        if bc_losses:
-            self.logger.record("train/bc_loss", np.mean(bc_losses))
-            self.logger.record("train/bc_q_filter_accept", np.mean(bc_accept))
-
-    def _bc_loss(self, data: DictReplayBufferSamples, pi: th.Tensor, n_demo: int) -> tuple[th.Tensor, float]:
-        """Nair et al. 2018: (1 / N_D) * sum over demo rows with Q(s, a_demo) > Q(s, pi(s)) of ||pi(s) - a_demo||^2.
-
-        The demonstration rows are the last ``n_demo`` rows of the batch (see ``DemoHerReplayBuffer.sample``).
-        """
-        demo_pi = pi[-n_demo:]
-        demo_actions = data.actions[-n_demo:]
-        sq_err = ((demo_pi - demo_actions) ** 2).sum(dim=-1, keepdim=True)
-        if self.bc_q_filter:
-            demo_obs = {key: value[-n_demo:] for key, value in data.observations.items()}
-            with th.no_grad():
-                q_demo = self.critic.q1_forward(demo_obs, demo_actions)
-                q_pi = self.critic.q1_forward(demo_obs, demo_pi)
-                mask = (q_demo > q_pi).float()
-        else:
-            mask = th.ones_like(sq_err)
-        return (mask * sq_err).sum() / n_demo, mask.mean().item()
-
-    def learn(
-        self: SelfGoalGAIL,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "GoalGAIL",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfGoalGAIL:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
-
-    # ------------------------------------------------------------------ env
-
-    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        """SB3's ``set_env``, after checking that ``env`` is a goal env (see :func:`_check_goal_env`).
-
-        :param env: The new environment (a goal env with Dict observations and ``compute_reward``)
-        :param force_reset: Reset the env before the next ``learn`` (SB3's meaning)
-        """
-        wrapped = self._wrap_env(env, self.verbose)
-        _check_goal_env(wrapped)
-        super().set_env(wrapped, force_reset=force_reset)
-
-    # ------------------------------------------------------------------ save / load
-    #
-    # The discriminator and its optimiser are not in ``_get_torch_save_params``: their state is stored in the zip
-    # as the extra member ``goalgail_discriminator.pt``, which SB3's ``load_from_zip_file`` (it reads ``*.pth``)
-    # ignores. The ``.pth`` entries are then exactly DDPG's, so ``DDPG.load`` of a GoalGAIL zip gives its policy
-    # (with a discriminator entry among the parameters DDPG's ``set_parameters`` fails, and its DQN fallback then
-    # raised ``KeyError: 'policy.optimizer'``). Zips of the earlier layout (``discriminator.pth``) still load.
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "discriminator"]
-
-    def _discriminator_state(self) -> dict[str, Any]:
-        assert self.discriminator is not None
-        return {
-            "discriminator": self.discriminator.state_dict(),
-            "discriminator.optimizer": self.discriminator.optimizer.state_dict(),
-        }
-
-    def _set_discriminator_state(self, state: dict[str, Any], strict: bool = True, source: str = "") -> None:
-        """Load the discriminator's (and, if present, its optimiser's) state dict.
-
-        :param state: ``{"discriminator": ..., "discriminator.optimizer": ...}``
-        :param strict: ``load_state_dict``'s ``strict`` for the discriminator module
-        :param source: Where the state comes from, for the error message
-        """
-        if self.discriminator is None:
-            raise ValueError(
-                f"{source or 'the parameters'} hold a discriminator, but this GoalGAIL (mode={self.mode!r}) has none"
-            )
-        self.discriminator.load_state_dict(state["discriminator"], strict=strict)
-        if "discriminator.optimizer" in state:
-            self.discriminator.optimizer.load_state_dict(state["discriminator.optimizer"])
-
-    def save(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        exclude: Iterable[str] | None = None,
-        include: Iterable[str] | None = None,
-    ) -> None:
-        """SB3's ``save``, plus the discriminator and its optimiser in the member ``goalgail_discriminator.pt``.
-
-        :param path: Where to save (a ``.zip`` suffix is added as by SB3), or a writable file object
-        :param exclude: Attributes to leave out, on top of the default ones (SB3's meaning)
-        :param include: Attributes to save although excluded by default (SB3's meaning)
-        """
-        if self.discriminator is None:
-            super().save(path, exclude=exclude, include=include)
-            return
-        archive_bytes = io.BytesIO()
-        super().save(archive_bytes, exclude=exclude, include=include)
-        with zipfile.ZipFile(archive_bytes, mode="a") as archive:
-            with archive.open(DISCRIMINATOR_MEMBER, mode="w", force_zip64=True) as member:
-                th.save(self._discriminator_state(), member)
-        file = open_path(path, "w", verbose=0, suffix="zip")
-        try:
-            file.write(archive_bytes.getvalue())
-        finally:
-            if isinstance(path, (str, pathlib.Path)):
-                file.close()
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfGoalGAIL],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfGoalGAIL:
-        """SB3's ``load`` of a GoalGAIL zip, discriminator and demonstrations included.
-
-        :param path: The zip saved by :meth:`save` (or a readable file object)
-        :param env: The env to continue on (a goal env; HER needs it for ``learn``)
-        :param device: Device of the loaded model
-        :param custom_objects: Saved attributes to replace instead of deserialising them (SB3's meaning)
-        :param print_system_info: Print the saved and current system info
-        :param force_reset: Reset the env before the next ``learn`` (SB3's meaning)
-        :param kwargs: Attributes to change on the loaded model (SB3's meaning)
-        :raises ValueError: if the file was saved by another algorithm (e.g. DDPG or SAC) or lacks the state of the
-            discriminator its settings need
-        """
-        members, data = _peek_zip(path)
-        name = _describe_path(path)
-        if data is not None and not _is_goalgail_data(data):
-            raise ValueError(
-                f"{name} was saved by {_guess_algorithm(data)}, not GoalGAIL: it has no goalGAIL settings (mode, "
-                f"demo_batch_size, gail_weight, ...) and no discriminator; load it with that algorithm's class"
-            )
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
-        if model.discriminator is None:
-            if DISCRIMINATOR_MEMBER in members:
-                warnings.warn(
-                    f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2
-                )
-        elif DISCRIMINATOR_MEMBER in members:
-            model._set_discriminator_state(_read_discriminator_member(path, model.device), source=name)
-        elif "discriminator.pth" not in members and data is not None and data.get("mode") in ("goalgail", "gail"):
-            # (earlier layout: discriminator.pth, loaded by set_parameters; a model saved in mode "her" and loaded
-            # with a discriminator mode starts with a fresh discriminator)
-            raise ValueError(
-                f"{name} is a GoalGAIL model in mode {data.get('mode')!r} but holds no discriminator state "
-                f"(neither {DISCRIMINATOR_MEMBER} nor discriminator.pth): the file is incomplete"
-            )
-        return model
-
-    def set_parameters(
-        self,
-        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
-        exact_match: bool = True,
-        device: th.device | str = "auto",
-    ) -> None:
-        """SB3's ``set_parameters`` that also takes the discriminator's state.
-
-        From a zip, the discriminator is restored from its member; in a dict (and in zips of the earlier layout),
-        the entries ``"discriminator"`` and ``"discriminator.optimizer"`` are taken out and loaded into the
-        discriminator, the rest goes to SB3 (``exact_match`` then checks the DDPG parts).
-
-        :param load_path_or_dict: A zip saved by :meth:`save`, or a dict of state dicts
-        :param exact_match: Require every DDPG part (and every discriminator parameter given) to be present
-        :param device: Device to load the tensors on
-        """
-        disc_state: dict[str, Any] = {}
-        if isinstance(load_path_or_dict, dict):
-            params = dict(load_path_or_dict)
-        else:
-            _, params, _ = load_from_zip_file(load_path_or_dict, device=device, load_data=False)
-            if DISCRIMINATOR_MEMBER in _peek_zip(load_path_or_dict, read_data=False)[0]:
-                disc_state = _read_discriminator_member(load_path_or_dict, get_device(device))
-        for key in _DISCRIMINATOR_STATE_NAMES:
-            if key in params:
-                disc_state[key] = params.pop(key)
-        super().set_parameters(params, exact_match=exact_match, device=device)
-        if disc_state:
-            self._set_discriminator_state(disc_state, strict=exact_match)
-
-    def load_replay_buffer(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        truncate_last_traj: bool = True,
-    ) -> None:
-        """SB3's ``load_replay_buffer``, refusing a buffer the mode cannot train from.
-
-        Every mode but ``"her"`` needs a :class:`DemoHerReplayBuffer` (it holds and relabels the demonstrations):
-        a plain ``HerReplayBuffer`` (saved by SB3's DDPG / SAC + HER) would make ``learn`` fail later. The buffer in
-        use is kept in that case.
-
-        :param path: The pickled replay buffer
-        :param truncate_last_traj: Close the last (unfinished) episode (SB3's meaning)
-        :raises ValueError: if the file's buffer is not a DemoHerReplayBuffer and the mode needs one
-        """
-        previous = self.replay_buffer
-        super().load_replay_buffer(path, truncate_last_traj=truncate_last_traj)
-        if self.mode != "her" and not isinstance(self.replay_buffer, DemoHerReplayBuffer):
-            found = type(self.replay_buffer).__name__
-            self.replay_buffer = previous
-            raise ValueError(
-                f"{_describe_path(path)} holds a {found}, but GoalGAIL mode={self.mode!r} needs a "
-                "DemoHerReplayBuffer (it holds and relabels the demonstrations): load the buffer saved by a GoalGAIL "
-                "model, or use mode='her'"
-            )
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": TD3MultiInputPolicy}
 
 
-# Names of the discriminator's state, as ``set_parameters`` dict entries and in the zip member.
-_DISCRIMINATOR_STATE_NAMES = ("discriminator", "discriminator.optimizer")
-# Not a ``.pth``: SB3's ``load_from_zip_file`` (hence DDPG.load) only reads those, and ignores this one.
-DISCRIMINATOR_MEMBER = "goalgail_discriminator.pt"
-# Saved attributes every GoalGAIL zip has and other algorithms' zips do not.
-_GOALGAIL_DATA_KEYS = ("mode", "demo_batch_size", "gail_weight")
+class GoalGAILTD3(GoalGAILMixin, TD3):
+    """goalGAIL (Ding et al. 2019) on SB3's TD3 (see :class:`GoalGAILMixin`, :class:`~stable_baselines3.TD3`).
 
-
-def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}: expected one of {choices}")
-
-
-def _check_int(name: str, value: Any, low: int, allow_none: bool = False) -> None:
-    """Raise ValueError unless ``value`` is an int >= ``low`` (or None where allowed)."""
-    if value is None and allow_none:
-        return
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < low:
-        raise ValueError(f"{name} must be an int >= {low}{' or None' if allow_none else ''}, got {value!r}")
-
-
-def _check_number(
-    name: str, value: Any, low: float, high: float | None = None, low_open: bool = False, high_open: bool = False
-) -> None:
-    """Raise ValueError unless ``value`` is a finite real number in the range (``low`` / ``high`` open or closed)."""
-    if high is None:
-        allowed = f"{'>' if low_open else '>='} {low:g}"
-    else:
-        allowed = f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-    is_real = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-    ok = is_real and math.isfinite(value) and (value > low if low_open else value >= low)
-    if ok and high is not None:
-        ok = value < high if high_open else value <= high
-    if not ok:
-        raise ValueError(f"{name} must be finite and {allowed}, got {value if is_real else repr(value)}")
-
-
-def _check_goal_observation_space(observation_space: spaces.Space) -> None:
-    if not isinstance(observation_space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(
-        observation_space.spaces
-    ):
-        raise ValueError(
-            "GoalGAIL needs a goal env: a Dict observation space with 'observation', 'achieved_goal' and "
-            f"'desired_goal', got {observation_space}"
-        )
-
-
-def _check_goal_env(env: VecEnv) -> None:
-    """Raise ValueError unless ``env`` is a goal env: Dict observations and a ``compute_reward`` method.
-
-    HER and the demonstrations' relabelling recompute rewards with ``compute_reward``; without it the first
-    gradient step (after ``learning_starts``) failed instead of the construction.
+    The BC term (``her_bc``) joins TD3's delayed actor updates; its Q-filter uses Q1, as TD3's actor loss.
     """
-    _check_goal_observation_space(env.observation_space)
-    if not env.has_attr("compute_reward"):
-        try:
-            spec = env.get_attr("spec", indices=[0])[0]
-        except Exception:  # only for the message
-            spec = None
-        which = f"the env {spec.id!r}" if getattr(spec, "id", None) else "the env"
-        raise ValueError(
-            f"GoalGAIL needs a goal env with compute_reward(achieved_goal, desired_goal, info) (HER and the "
-            f"demonstrations' relabelling recompute rewards with it): {which} has no compute_reward"
-        )
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": TD3MultiInputPolicy}
 
 
-def _describe_path(path: Any) -> str:
-    return os.fspath(path) if isinstance(path, (str, os.PathLike)) else f"the file object {path!r}"
+class GoalGAILSAC(GoalGAILMixin, SAC):
+    """goalGAIL (Ding et al. 2019) on SB3's SAC (see :class:`GoalGAILMixin`, :class:`~stable_baselines3.SAC`).
+
+    BC (``her_bc``, Nair et al. 2018) clones with the deterministic action tanh(mean); the Q-filter compares the
+    minimum over the critics, the value SAC's actor loss uses.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": SACMultiInputPolicy}
+
+    def _bc_actions(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        return self.actor(observations, deterministic=True)
+
+    def _bc_q_values(self, observations: dict[str, th.Tensor], actions: th.Tensor) -> th.Tensor:
+        return th.cat(self.critic(observations, actions), dim=1).min(dim=1, keepdim=True).values
 
 
-def _peek_zip(path: str | pathlib.Path | io.BufferedIOBase, read_data: bool = True) -> tuple[list[str], dict | None]:
-    """The member names of a model zip and its raw ``data`` JSON (not deserialised); ``([], None)`` if the file is
-    no zip (SB3's ``load`` then raises its own error)."""
-    file = open_path(path, "r", verbose=0, suffix="zip")
-    try:
-        with zipfile.ZipFile(file) as archive:
-            members = archive.namelist()
-            data = json.loads(archive.read("data")) if read_data and "data" in members else None
-    except zipfile.BadZipFile:
-        return [], None
-    finally:
-        if isinstance(path, (str, pathlib.Path)):
-            file.close()
-    return members, data
+class GoalGAILTQC(GoalGAILMixin, TQC):
+    """goalGAIL (Ding et al. 2019) on sb3-contrib's TQC (see :class:`GoalGAILMixin`, :class:`~sb3_contrib.TQC`).
+
+    BC (``her_bc``, Nair et al. 2018) clones with the deterministic action tanh(mean); the Q-filter compares the
+    mean over the critics' quantiles, the value TQC's actor loss uses.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": TQCMultiInputPolicy}
+
+    def _bc_actions(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        return self.actor(observations, deterministic=True)
+
+    def _bc_q_values(self, observations: dict[str, th.Tensor], actions: th.Tensor) -> th.Tensor:
+        return self.critic(observations, actions).mean(dim=2).mean(dim=1, keepdim=True)
 
 
-def _read_discriminator_member(path: str | pathlib.Path | io.BufferedIOBase, device: th.device) -> dict[str, Any]:
-    file = open_path(path, "r", verbose=0, suffix="zip")
-    try:
-        with zipfile.ZipFile(file) as archive, archive.open(DISCRIMINATOR_MEMBER) as member:
-            return th.load(member, map_location=device, weights_only=True)
-    finally:
-        if isinstance(path, (str, pathlib.Path)):
-            file.close()
-
-
-def _is_goalgail_data(data: dict[str, Any]) -> bool:
-    return all(key in data for key in _GOALGAIL_DATA_KEYS)
-
-
-def _guess_algorithm(data: dict[str, Any]) -> str:
-    """Name the SB3 algorithm that most likely saved ``data`` (the zip stores no class name), for messages."""
-    policy = data.get("policy_class")
-    module = policy.get("__module__", "") if isinstance(policy, dict) else ""
-    if "ent_coef" in data:
-        guess = "SAC"
-    elif "policy_delay" in data:
-        delay_one = data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0
-        guess = "DDPG" if delay_one else "TD3"
-    elif "exploration_rate" in data:
-        guess = "DQN"
-    elif "gae_lambda" in data:
-        guess = "PPO" if "n_epochs" in data else "A2C"
-    else:
-        guess = "another algorithm"
-    return f"{guess} (policy from {module})" if module else guess
+#: The goalGAIL learners by the name of their SB3 learner (e.g. for a launcher's ``--algo``).
+LEARNERS: dict[str, type[Any]] = {"ddpg": GoalGAIL, "td3": GoalGAILTD3, "sac": GoalGAILSAC, "tqc": GoalGAILTQC}

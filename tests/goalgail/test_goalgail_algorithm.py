@@ -172,7 +172,9 @@ def test_bad_inputs(demos) -> None:
     with pytest.raises(ValueError, match="twice"):
         GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, replay_buffer_kwargs=dict(demonstrations=demos))
     with pytest.raises(ValueError, match="n_sampled_goal"):
-        GoalGAIL("MultiInputPolicy", ENV_ID, demos, mode="gail", replay_buffer_kwargs=dict(n_sampled_goal=4))
+        GoalGAIL(
+            "MultiInputPolicy", ENV_ID, demonstrations=demos, mode="gail", replay_buffer_kwargs=dict(n_sampled_goal=4)
+        )
     with pytest.raises(DemonstrationError, match="do not match"):
         GoalGAIL("MultiInputPolicy", "FetchPush-v4", demonstrations=demos, **FAST)
     with pytest.raises(TypeError, match="demonstrations must be"):
