@@ -143,9 +143,14 @@ def components(repeats: int = 60) -> dict[str, float]:
         model.learn(600)
         # train(1) alternates steps with and without a discriminator update (disc_train_freq=2).
         out[f"{name}: train(1) [ms]"] = timed(lambda m=model: m.train(1, m.batch_size))
-        out[f"{name}: buffer.sample [ms]"] = timed(lambda m=model: m.replay_buffer.sample(m.batch_size))
+        # What the learner's train samples per gradient step: agent plus demo rows (through the buffer's sample hook,
+        # which adds the discriminator reward).
+        rows = model.batch_size + getattr(model, "n_demo_rows", 0)
+        out[f"{name}: buffer.sample [ms]"] = timed(lambda m=model, n=rows: m.replay_buffer.sample(n))
         if method == "goalgail":
-            batch = model.replay_buffer.sample(model.batch_size)
+            hook, model.replay_buffer.sample_hook = model.replay_buffer.sample_hook, None
+            batch = model.replay_buffer.sample(rows)  # without the hook: the reward is timed on its own below
+            model.replay_buffer.sample_hook = hook
             out[f"{name}: discriminator_reward [ms]"] = timed(lambda m=model, b=batch: m.discriminator_reward(b))
             out[f"{name}: one discriminator update [ms]"] = timed(lambda m=model: m._train_discriminator(1))
             out[f"{name}: sample_discriminator [ms]"] = timed(
