@@ -9,7 +9,7 @@ from sb3_goalgan.goalgail.discriminator import (
     gail_reward,
     gradient_penalty,
 )
-from sb3_goalgan.goalgail.goalgail import GoalGAIL, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
+from sb3_goalgan.goalgail.goalgail import LEARNERS, GoalGAIL, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
 from sb3_goalgan.goalgail.mixin import GoalGAILMixin
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "GoalGAILTQC",
     "GoalRewardNet",
     "GoalTransitionBatch",
+    "LEARNERS",
     "discriminator_loss",
     "gail_reward",
     "gradient_penalty",

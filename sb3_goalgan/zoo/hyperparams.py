@@ -5,12 +5,17 @@ from __future__ import annotations
 from typing import Any
 
 
-def sample_goalgail_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
-    """rl-zoo3's TD3/DDPG search space plus goalGAIL's own knobs; ``replay_buffer_kwargs`` (the demonstrations)
-    are left as the YAML sets them."""
-    from rl_zoo3.hyperparams_opt import sample_td3_params
+def sample_goalgail_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict,
+                           learner: str = "td3") -> dict[str, Any]:
+    """rl-zoo3's search space of the underlying learner (TD3's for DDPG, or SAC's / TQC's) plus goalGAIL's own
+    knobs; ``replay_buffer_kwargs`` (the demonstrations) are left as the YAML sets them.
 
-    hyperparams = sample_td3_params(trial, n_actions, n_envs, {**additional_args, "using_her_replay_buffer": False})
+    :param learner: ``"td3"`` (also for the DDPG ``goalgail``), ``"sac"`` or ``"tqc"``
+    """
+    from rl_zoo3 import hyperparams_opt
+
+    sampler = getattr(hyperparams_opt, f"sample_{learner}_params")
+    hyperparams = sampler(trial, n_actions, n_envs, {**additional_args, "using_her_replay_buffer": False})
     hyperparams["gail_weight_decay"] = trial.suggest_float("gail_weight_decay", 0.8, 0.99)
     hyperparams["gail_reward_scale"] = trial.suggest_float("gail_reward_scale", 0.01, 1.0, log=True)
     hyperparams["demo_batch_size"] = trial.suggest_categorical("demo_batch_size", [32, 64, 96, 128])

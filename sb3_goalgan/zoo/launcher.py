@@ -64,7 +64,8 @@ from sb3_goalgan.common.io import atomic_write_json
 from sb3_goalgan.zoo import context
 
 #: Algorithms this project adds to rl-zoo3's ``ALGOS``.
-PROJECT_ALGOS = ("goalgail",)
+#: ``goalgail`` is GoalGAIL (DDPG); the others are the same parts on TD3, SAC and sb3-contrib's TQC.
+PROJECT_ALGOS = ("goalgail", "goalgail_td3", "goalgail_sac", "goalgail_tqc")
 #: Environment variable naming a JSON file the launcher writes the run folder to.
 RUN_INFO_ENV = "SB3_GOALGAN_RUN_INFO"
 DEFAULT_DEMO_EPISODES = 20
@@ -102,14 +103,17 @@ def register() -> None:
     from rl_zoo3.utils import ALGOS
 
     import sb3_goalgan.envs  # noqa: F401  (registers sb3_goalgan/PointMass*-v0)
-    from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
+    from sb3_goalgan.goalgail import LEARNERS, DemoHerReplayBuffer
     from sb3_goalgan.zoo.hyperparams import convert_goalgail_params, sample_goalgail_params
     from sb3_goalgan.zoo.trial import CoverageTrialEvalCallback
 
     gym.register_envs(gymnasium_robotics)
-    ALGOS.setdefault("goalgail", GoalGAIL)
-    hyperparams_opt.HYPERPARAMS_SAMPLER.setdefault("goalgail", sample_goalgail_params)
-    hyperparams_opt.HYPERPARAMS_CONVERTER.setdefault("goalgail", convert_goalgail_params)
+    for learner, algo_class in LEARNERS.items():
+        name = "goalgail" if learner == "ddpg" else f"goalgail_{learner}"
+        ALGOS.setdefault(name, algo_class)
+        hyperparams_opt.HYPERPARAMS_SAMPLER.setdefault(
+            name, functools.partial(sample_goalgail_params, learner="td3" if learner == "ddpg" else learner))
+        hyperparams_opt.HYPERPARAMS_CONVERTER.setdefault(name, convert_goalgail_params)
     exp_manager.DemoHerReplayBuffer = DemoHerReplayBuffer  # for `replay_buffer_class: DemoHerReplayBuffer`
     exp_manager.TrialEvalCallback = CoverageTrialEvalCallback  # -optimize: coverage for curriculum configs
     for module in (exp_manager, zoo_utils):  # training envs, eval envs and enjoy's test env

@@ -195,3 +195,17 @@ def test_launcher_flags_in_help_errors_and_quiet_import():
     assert out.returncode == 0, out.stderr
     assert "--goal-method" in out.stdout and "--demo-episodes" in out.stdout and "--trained-agent" in out.stdout
     assert "AdroitHand" not in out.stderr
+
+
+@pytest.mark.parametrize("algo", ["goalgail_tqc", "goalgail_sac"])
+def test_goalgail_on_other_learners_trains_through_the_launcher(tmp_path, monkeypatch, algo):
+    """``--algo goalgail_tqc`` / ``goalgail_sac``: the goalGAIL parts on sb3-contrib's TQC / SAC, same YAML."""
+    monkeypatch.chdir(tmp_path)
+    launcher.main(["train", "--algo", algo, "--env", "FetchReach-v4", "-conf", f"{CONFIGS}/goalgail.yml", "-n",
+                   "150", "--seed", "1", "-f", "logs", "--demo-episodes", "2", "--verbose", "0", "-params",
+                   "learning_starts:100", "buffer_size:2000", "batch_size:32", "demo_batch_size:16",
+                   "policy_kwargs:dict(net_arch=[16])"])
+    from sb3_goalgan.goalgail import LEARNERS
+
+    model = LEARNERS[algo.split("_")[1]].load(f"logs/{algo}/FetchReach-v4_1/FetchReach-v4.zip", buffer_size=1)
+    assert model.num_timesteps == 150 and model.mode == "goalgail" and model.discriminator is not None
