@@ -99,3 +99,18 @@ def counting_demos(n_episodes: int = 3, length: int = 4, first_id: int = 1000) -
             }
         )
     return Demonstrations.from_episodes(episodes)
+
+
+#: Episode length of the counting goal env in the tests that only check wiring, not learning.
+EP_LEN = 5
+#: Tiny networks and budgets on the counting goal env: the tests check where things happen, not learning.
+TINY: dict[str, Any] = dict(
+    learning_starts=10,
+    batch_size=8,
+    demo_batch_size=4,
+    buffer_size=200,
+    policy_kwargs=dict(net_arch=[8]),
+    disc_net_arch=(8,),
+    device="cpu",
+    seed=0,
+)

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import CountingGoalEnv, counting_demos
+from goalgail_helpers import EP_LEN, TINY, CountingGoalEnv, counting_demos
 from gymnasium import spaces
 from stable_baselines3 import DDPG, SAC, HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -19,18 +19,6 @@ from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL
 from sb3_goalgan.goalgail.goalgail import DISCRIMINATOR_MEMBER
 
 th.set_num_threads(1)
-EP_LEN = 5
-# Tiny networks and budgets on the counting goal env: the tests check where inputs are checked, not learning.
-TINY: dict[str, Any] = dict(
-    learning_starts=10,
-    batch_size=8,
-    demo_batch_size=4,
-    buffer_size=200,
-    policy_kwargs=dict(net_arch=[8]),
-    disc_net_arch=(8,),
-    device="cpu",
-    seed=0,
-)
 
 
 def _venv(n_envs: int = 1) -> DummyVecEnv:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import CountingGoalEnv, counting_demos, record_fetch_reach
+from goalgail_helpers import EP_LEN, TINY, CountingGoalEnv, counting_demos, record_fetch_reach
 from sb3_contrib import TQC
 from stable_baselines3 import DDPG, SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
@@ -21,7 +21,6 @@ from sb3_goalgan.goalgail import DemoHerReplayBuffer, GoalGAIL, GoalGAILMixin, G
 from sb3_goalgan.goalgail.mixin import MODES
 
 th.set_num_threads(1)
-EP_LEN = 5
 LEARNERS: dict[type[GoalGAILMixin], type[OffPolicyAlgorithm]] = {
     GoalGAIL: DDPG,
     GoalGAILTD3: TD3,
@@ -29,16 +28,6 @@ LEARNERS: dict[type[GoalGAILMixin], type[OffPolicyAlgorithm]] = {
     GoalGAILTQC: TQC,
 }
 CLASSES = list(LEARNERS)
-TINY: dict[str, Any] = dict(
-    learning_starts=10,
-    batch_size=8,
-    demo_batch_size=4,
-    buffer_size=200,
-    policy_kwargs=dict(net_arch=[8]),
-    disc_net_arch=(8,),
-    device="cpu",
-    seed=0,
-)
 
 
 def _venv() -> DummyVecEnv:

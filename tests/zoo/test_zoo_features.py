@@ -29,14 +29,6 @@ TRPO = ["--algo", "trpo", "--env", PM2, "-conf", f"{CONFIGS}/goalgan_trpo.yml", 
 TINY_TRPO = ["-params", "n_steps:200", "batch_size:100", "policy_kwargs:dict(net_arch=[8])", TINY_CURRICULUM]
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    import torch as th
-
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
 
 
 def _scalars(tb_dir: str) -> tuple[dict[str, list[tuple[int, float]]], set[str]]:

@@ -25,14 +25,6 @@ TINY_CURRICULUM = (
 )
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    import torch as th
-
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
 
 
 def _run_dir(log_folder: str, algo: str, env: str) -> str:
