@@ -161,8 +161,8 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         Q(s, pi(s)) (Nair et al.'s Q-filter)
     :param kwargs: The learner's own keyword arguments (all keep their meaning and default). One difference in
         ``policy_kwargs``: without ``optimizer_kwargs`` the actor's and critic's Adam (and the discriminator's)
-        use PyTorch's fused implementation on CPU / CUDA, the same update in one kernel per step (2.7 -> 1.0 ms
-        per step of a 3 x 256 critic on one CPU thread); ``optimizer_kwargs={}`` gives SB3's default Adam.
+        use PyTorch's fused implementation on CPU / CUDA, the same update in one kernel per step (timings:
+        ``benchmarks/results/goalgail/throughput.md``); ``optimizer_kwargs={}`` gives SB3's default Adam.
         ``_init_setup_model``: whether or not to build the networks at the creation of the instance
 
     No goalGAIL setting overrides one of the learner's the user passed: ``mode="gail"`` sets the buffer's

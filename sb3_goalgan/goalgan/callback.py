@@ -85,14 +85,15 @@ class GoalGANCallback(BaseCallback):
     :param goal_noise_std: std of Gaussian noise added to generated goals, in units of the goal-space
         half-width per dimension (the GAN's normalised space). 0.1 = the original point_nd code's 0.5 on its
         [-5, 5] goal box: the noise is what puts goals past the policy's frontier, where the GOID goals are
-        (0.05 left the 4-D point mass at 0.85 coverage after 500k env steps, 0.1 reached 1.0)
+        (the measured effect of this setting: ``benchmarks/results/goalgan/README.md``)
     :param goal_noise_scale: what ``goal_noise_std`` is a fraction of, per dimension: ``"bounds"`` (the goal-space
         half-width, the original code's fixed noise) or ``"spread"`` (the standard deviation of the goal buffer,
         i.e. of every GOID goal found so far; the generated goals' spread while it holds fewer than two). A fixed noise
         is the same in every dimension, so where the feasible goals fill only a thin slice of the box (the point
         mass's [-0.3, 0.3] dims) most noisy goals leave the feasible set. The buffer, unlike the freshly
-        generated goals, only grows: scaling to the generated goals' own spread collapsed the 6-D point mass's
-        curriculum (the GAN narrowed, the noise with it, and from ~320k env steps 99% of the goals were too easy)
+        generated goals, only grows: scaling to the generated goals' own spread lets the noise shrink with a
+        narrowing GAN, which can starve the curriculum of goals past the frontier (measured:
+        ``benchmarks/results/goalgan/README.md``)
     :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
         ``n_goals`` candidates per outer iteration
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
