@@ -39,9 +39,9 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "g
 # Learner and curriculum settings per suite. Goal GAN's labels come from the training episodes (free) topped up
 # with one extra rollout per goal (the baselines label from episodes only); the oracle's rejection sampling pays for
 # its own rollouts.
-# GAN: c = 1 (the original code's generator target). With the paper's c = 0 the generator drifted to a corner of
-# the 2-D point mass's goal box, outside the feasible slab (7.5% of goals feasible, coverage 0.29 after 185k env
-# steps), because D(g) = 0 is also met far from the data; c = 1 reached coverage 1.0 after 107k env steps.
+# GAN: c = 1 (the original code's generator target): with the paper's c = 0, D(g) = 0 is also met far from the
+# data and the generator can drift out of the feasible set (measured: results/goalgan/README.md, "Why these
+# settings").
 GAN = dict(c=1.0)
 SUITES: dict[str, dict[str, Any]] = {
     "pointmass": dict(
@@ -50,8 +50,7 @@ SUITES: dict[str, dict[str, Any]] = {
         eval_every=50_000,
         learner_kwargs=dict(n_steps=10_000, batch_size=1000),
         # goal_noise_std 0.1 of the half-width = 0.5 absolute, the original point_nd setting (goal_noise_level
-        # 0.5, goal range 5). With the callback's default 0.05 the 4-D run reached 0.85 / 0.82 at 500k env steps
-        # and 0.69-0.92 to 800k, generating few goals past the policy's frontier; with 0.1 it reached 1.0 at 458k.
+        # 0.5, goal range 5): the noise puts goals past the policy's frontier (0.05 vs 0.1: results README).
         callback_kwargs=dict(n_goals=200, steps_per_iteration=20_000, label_source="both", n_rollouts=1,
                              gan_iterations=200, init_gan_iterations=500, init_episodes=20, gan_kwargs=GAN,
                              goal_noise_std=0.1),
@@ -77,10 +76,9 @@ SUITES: dict[str, dict[str, Any]] = {
         total_env_steps=150_000,
         eval_every=10_000,
         adapter_kwargs=dict(start_cell="first_free"),
-        # Labels from the training episodes topped up with one rollout per goal. From the episodes alone (session
-        # 3, results in umaze_sac_episode_labels/) each of the 20 goals got 1-3 episodes per 10k steps, so its
-        # success estimate was 0, 1/2 or 1 and the GOID labels mostly chance (Goal GAN 0.66 vs uniform 0.80 at
-        # 150k). The baselines label from episodes only either way, so their runs are unchanged by this.
+        # Labels from the training episodes topped up with one rollout per goal: 20 goals per 10k steps get 1-3
+        # episodes each, so episode labels alone are 0, 1/2 or 1 (umaze_sac_episode_labels/ in the results). The
+        # baselines label from episodes only either way, so their runs are unchanged by this.
         callback_kwargs=dict(n_goals=20, steps_per_iteration=10_000, label_source="both", n_rollouts=1,
                              gan_iterations=100, init_gan_iterations=300, init_episodes=5, gan_kwargs=GAN,
                              goal_noise_std=0.15),
