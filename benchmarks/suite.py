@@ -17,7 +17,7 @@ an interrupted job's partial run folder is removed before it runs again. Then th
 job into ``<suite>/results.csv`` (``method,env,seed,env_steps,<metric>``), writes ``<suite>/results.md`` (final
 step: mean and 95 % bootstrap interval over seeds per method; rliable's IQM too if rliable is installed) and
 ``<suite>/<env>.png`` (:func:`sb3_goalgan.plotting.plot_curves`), and with ``--readme README.md`` refreshes the
-table between ``<!-- results:start -->`` and ``<!-- results:end -->``.
+table between ``<!-- suite-results:start -->`` and ``<!-- suite-results:end -->``.
 
 ::
 
@@ -59,7 +59,8 @@ from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "zoo_configs")
 DEFAULT_RESULTS = os.path.join(ROOT, "benchmarks", "results")
-README_START, README_END = "<!-- results:start -->", "<!-- results:end -->"
+# Its own markers: the README's Goal GAN rows between "goalgan-results" markers come from goalgan_coverage.py.
+README_START, README_END = "<!-- suite-results:start -->", "<!-- suite-results:end -->"
 METRICS = ("coverage", "success_rate", "steps_per_second")
 
 
