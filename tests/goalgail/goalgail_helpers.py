@@ -114,3 +114,19 @@ TINY: dict[str, Any] = dict(
     device="cpu",
     seed=0,
 )
+
+
+def fetch_reach_success_rate(model: Any, normalizer: Any, n: int = 20) -> float:
+    """Deterministic success of ``model`` over ``n`` FetchReach-v4 episodes (observations normalised by
+    ``normalizer``, a VecNormalize, as in training)."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = make_vec_env("FetchReach-v4", n_envs=1, seed=500)
+    successes = []
+    obs = env.reset()
+    while len(successes) < n:
+        action, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
+        obs, _, dones, infos = env.step(action)
+        if dones[0]:
+            successes.append(float(infos[0]["is_success"]))
+    return float(np.mean(successes))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import fetch_reach_action, record_fetch_reach
+from goalgail_helpers import fetch_reach_action, fetch_reach_success_rate, record_fetch_reach
 from stable_baselines3 import DDPG, HerReplayBuffer
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -185,18 +185,6 @@ def test_bad_inputs(demos) -> None:
         GoalGAIL("MultiInputPolicy", ENV_ID, demonstrations=demos, mode="her", **FAST)
 
 
-def _success_rate(model: GoalGAIL, normalizer: VecNormalize, n: int = 20) -> float:
-    env = make_vec_env(ENV_ID, n_envs=1, seed=500)
-    successes = []
-    obs = env.reset()
-    while len(successes) < n:
-        action, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
-        obs, _, dones, infos = env.step(action)
-        if dones[0]:
-            successes.append(float(infos[0]["is_success"]))
-    return float(np.mean(successes))
-
-
 def test_expert_helper_solves_fetch_reach(demos) -> None:
     assert demos.success.all()
     assert fetch_reach_action({"desired_goal": np.ones(3), "observation": np.zeros(10)}).shape == (4,)
@@ -226,8 +214,8 @@ def test_goalgail_learns_fetch_reach_from_five_demos(demos) -> None:
         seed=0,
         device="cpu",
     )
-    before = _success_rate(model, venv)
+    before = fetch_reach_success_rate(model, venv)
     model.learn(1500)
-    after = _success_rate(model, venv)
+    after = fetch_reach_success_rate(model, venv)
     assert before <= 0.1 and after >= 0.5, (before, after)
     assert model.logger.name_to_value["train/disc_acc_expert"] > 0.5

@@ -9,7 +9,14 @@ from typing import Any
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import EP_LEN, TINY, CountingGoalEnv, counting_demos, record_fetch_reach
+from goalgail_helpers import (
+    EP_LEN,
+    TINY,
+    CountingGoalEnv,
+    counting_demos,
+    fetch_reach_success_rate,
+    record_fetch_reach,
+)
 from sb3_contrib import TQC
 from stable_baselines3 import DDPG, SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
@@ -295,18 +302,6 @@ def fetch_demos():
     return record_fetch_reach(5, seed=1000)
 
 
-def _success_rate(model: GoalGAILMixin, normalizer: VecNormalize, n: int = 20) -> float:
-    env = make_vec_env(ENV_ID, n_envs=1, seed=500)
-    successes = []
-    obs = env.reset()
-    while len(successes) < n:
-        action, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
-        obs, _, dones, infos = env.step(action)
-        if dones[0]:
-            successes.append(float(infos[0]["is_success"]))
-    return float(np.mean(successes))
-
-
 # (learner, mode, env steps, whether the run must reach success >= 0.5). Measured on one shared CPU core, seed 0,
 # success over 20 episodes: GoalGAIL her_bc 1500 steps 0.95 (7 s), GoalGAILTD3 1500 steps 0.65 (9 s), GoalGAILSAC
 # 1500 steps 0.0 (SAC + HER alone 0.0 too), 3000 steps 1.0 (32 s); GoalGAILTQC (2 critics) 1500 steps 0.0, 3000
@@ -347,7 +342,7 @@ def test_learner_learns_fetch_reach_from_five_demos(
         disc_net_arch=(64, 64),
         **extra,
     )
-    before = _success_rate(model, venv)
+    before = fetch_reach_success_rate(model, venv)
     model.learn(steps)
     logged = model.logger.name_to_value
     if mode == "goalgail":
@@ -361,5 +356,5 @@ def test_learner_learns_fetch_reach_from_five_demos(
     else:
         assert logged["train/bc_loss"] >= 0.0 and 0.0 <= logged["train/bc_q_filter_accept"] <= 1.0
     if learns:
-        after = _success_rate(model, venv)
+        after = fetch_reach_success_rate(model, venv)
         assert before <= 0.1 and after >= 0.5, (before, after)
