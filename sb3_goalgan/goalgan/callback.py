@@ -24,7 +24,9 @@ registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run
 - ``uniform``: goals uniform over the goal-space box; ``uniform_feasible``: uniform over feasible goals;
 - ``uniform_l2``: uniform goals with the reward ``-||achieved - desired||`` every step;
 - ``oracle``: rejection sampling: uniform feasible goals kept when their estimated success is GOID,
-  with the env steps of that estimation counted.
+  with the env steps of that estimation counted;
+- ``mega``: a modern baseline, MEGA (Pitis et al., ICML 2020): the achieved goals of lowest estimated density that
+  the learner's critic rates reachable (:class:`~sb3_goalgan.goalgan.samplers.MegaSampler`).
 """
 
 from __future__ import annotations
@@ -96,6 +98,17 @@ class GoalGANCallback(BaseCallback):
         ``benchmarks/results/goalgan/README.md``)
     :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
         ``n_goals`` candidates per outer iteration
+    :param mega_n_candidates: MEGA (Pitis et al., ICML 2020, Sec. 4-5): achieved goals drawn as candidates each
+        outer iteration, of which the ``n_goals`` of lowest density are chosen (mrl: 500 per env and episode); at
+        least ``n_goals``
+    :param mega_kde_samples: MEGA: achieved goals the Gaussian kernel density estimate is fitted to (mrl: 10000)
+    :param mega_bandwidth: MEGA: the KDE's bandwidth on achieved goals standardised by their mean and standard
+        deviation (mrl: 0.1)
+    :param mega_value_cutoff: MEGA: candidates whose critic value from the start state, ``Q(s0, pi(s0, g), g)`` (or
+        ``V(s0, g)`` for on-policy learners), is below this are dropped as unreachable (mrl's ``cutoff``, here fixed,
+        in the learner's return units); None: no absolute cutoff
+    :param mega_value_quantile: MEGA: candidates whose critic value is below this quantile of the candidates' values
+        are dropped too (a cutoff that needs no knowledge of the reward scale); 0: none
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
         an env id, or None to build one from the training env's spec
     :param label_deterministic: whether labelling rollouts use the deterministic policy (the original code
@@ -143,6 +156,11 @@ class GoalGANCallback(BaseCallback):
         goal_noise_std: float = 0.1,
         goal_noise_scale: str = "bounds",
         oracle_max_batches: int = 5,
+        mega_n_candidates: int = 500,
+        mega_kde_samples: int = 10_000,
+        mega_bandwidth: float = 0.1,
+        mega_value_cutoff: float | None = None,
+        mega_value_quantile: float = 0.25,
         success_model_kwargs: dict[str, Any] | None = None,
         stall_patience: int = 0,
         stall_threshold: float = 0.1,
@@ -188,6 +206,11 @@ class GoalGANCallback(BaseCallback):
         self.goal_noise_std = goal_noise_std
         self.goal_noise_scale = goal_noise_scale
         self.oracle_max_batches = oracle_max_batches
+        self.mega_n_candidates = mega_n_candidates
+        self.mega_kde_samples = mega_kde_samples
+        self.mega_bandwidth = mega_bandwidth
+        self.mega_value_cutoff = mega_value_cutoff
+        self.mega_value_quantile = mega_value_quantile
         self.success_model_kwargs = success_model_kwargs or {}
         self.stall_patience = stall_patience
         self.stall_threshold = stall_threshold

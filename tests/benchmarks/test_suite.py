@@ -35,7 +35,7 @@ def test_jobs_are_launcher_runs(suite):
     assert cmd[cmd.index("-f") + 1] == "/r/fetch/runs/her" and "-uuid" in cmd
     assert cmd.count("-params") == 1 and "mode:'her'" in cmd
     coverage = suite.make_jobs(suite.SUITES["coverage"])
-    assert len(coverage) == 6 * 8 * 5
+    assert len(coverage) == 7 * 8 * 5  # the paper's six methods and MEGA, 8 envs, 5 seeds
     assert {j.env for j in coverage} >= {"PointMaze_UMaze-v3", "AntMaze_UMaze-v5", "sb3_goalgan/PointMass6D-v0"}
     tiny = suite.make_jobs(suite.SUITES["tiny"])[0].command("/r")
     assert tiny.count("-params") == 1 and "--goal-method" in tiny and "-n" in tiny

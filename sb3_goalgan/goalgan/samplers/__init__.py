@@ -2,12 +2,13 @@
 
 Importing this package registers the paper's methods (Florensa et al. 2018, Sec. 5); :func:`registered_methods`
 lists them in the paper's order (``goalgan``, ``fit_all``, ``uniform``, ``uniform_feasible``, ``uniform_l2``,
-``oracle``), then any registered later.
+``oracle``), then any registered later: ``mega``, the modern baseline MEGA (Pitis et al., ICML 2020).
 """
 
 from sb3_goalgan.goalgan.samplers.base import SAMPLERS, GoalSampler, make_sampler, register_sampler, sampler_class
 from sb3_goalgan.goalgan.samplers.fit_all import FitAllSampler
 from sb3_goalgan.goalgan.samplers.goalgan import GoalGANSampler
+from sb3_goalgan.goalgan.samplers.mega import MegaSampler
 from sb3_goalgan.goalgan.samplers.oracle import OracleSampler
 from sb3_goalgan.goalgan.samplers.uniform import UniformSampler
 from sb3_goalgan.goalgan.samplers.uniform_feasible import UniformFeasibleSampler
@@ -26,6 +27,7 @@ __all__ = [
     "FitAllSampler",
     "GoalGANSampler",
     "GoalSampler",
+    "MegaSampler",
     "OracleSampler",
     "UniformFeasibleSampler",
     "UniformL2Sampler",

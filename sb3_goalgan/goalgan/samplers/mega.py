@@ -1,0 +1,280 @@
+"""MEGA, Maximum Entropy Gain Exploration (Pitis, Chan, Zhao, Stadie, Ba, ICML 2020): a modern baseline.
+
+MEGA sets as behaviour goals the *achieved goals of lowest density*: goals the agent has already reached (so they are
+achievable) but rarely, at the frontier of its achieved-goal distribution. Pursuing them and exploring from there
+increases the entropy of that distribution (Sec. 4 of the paper). A Gaussian kernel density estimate is fitted to
+achieved goals from the learner's experience; candidates, also achieved goals, are scored by it; the learner's critic
+removes candidates it rates unreachable from the start state (Sec. 5, "we use the Q-function to eliminate goals").
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+
+from sb3_goalgan.goalgan.samplers.base import GoalSampler, register_sampler
+
+if TYPE_CHECKING:
+    from sb3_goalgan.goalgan.callback import GoalGANCallback
+
+
+def gaussian_kde_log_density(points: np.ndarray, samples: np.ndarray, bandwidth: float) -> np.ndarray:
+    """Log density at ``points`` of the Gaussian kernel density estimate of ``samples`` (isotropic, ``bandwidth``).
+
+    :param points: where to evaluate, shape ``(n, d)``
+    :param samples: the kernel centres, shape ``(m, d)``, ``m >= 1``
+    :param bandwidth: the kernels' standard deviation
+    :return: shape ``(n,)``
+    """
+    points = np.asarray(points, dtype=np.float64)
+    samples = np.asarray(samples, dtype=np.float64)
+    m, d = samples.shape
+    log_norm = -np.log(m) - 0.5 * d * np.log(2.0 * np.pi * bandwidth**2)
+    s_sq = (samples**2).sum(axis=1)
+    out = np.empty(len(points))
+    chunk = max(1, 2_000_000 // max(m, 1))  # keeps the (chunk, m) distance block small
+    for i in range(0, len(points), chunk):
+        p = points[i : i + chunk]
+        sq = np.maximum((p**2).sum(axis=1)[:, None] + s_sq[None] - 2.0 * p @ samples.T, 0.0)
+        logits = -0.5 * sq / bandwidth**2
+        top = logits.max(axis=1)
+        out[i : i + chunk] = top + np.log(np.exp(logits - top[:, None]).sum(axis=1)) + log_norm
+    return out
+
+
+def select_low_density(
+    log_density: np.ndarray,
+    n: int,
+    values: np.ndarray | None = None,
+    value_cutoff: float | None = None,
+    value_quantile: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the ``n`` lowest-density candidates among those the critic rates reachable.
+
+    A candidate is kept if its value is ``>= value_cutoff`` (when set) and ``>=`` the ``value_quantile`` quantile of
+    all candidates' values (when > 0). If fewer than ``n`` are kept, the dropped ones follow, highest value first
+    (as in mrl, where an unreachable candidate is chosen only when none is reachable, the most reachable one). If
+    there are fewer than ``n`` candidates, the chosen ones repeat.
+
+    :param log_density: the candidates' log densities, shape ``(k,)``
+    :param n: how many to choose
+    :param values: the critic's value of each candidate from the start state, shape ``(k,)``; None: no cutoff
+    :param value_cutoff: absolute value threshold (the learner's return units)
+    :param value_quantile: relative threshold, in [0, 1)
+    :return: the chosen indices, shape ``(n,)``, and the boolean mask of kept candidates, shape ``(k,)``
+    """
+    k = len(log_density)
+    keep = np.ones(k, dtype=bool)
+    if values is not None and k:
+        values = np.asarray(values, dtype=np.float64)
+        if value_cutoff is not None:
+            keep &= values >= value_cutoff
+        if value_quantile > 0:
+            keep &= values >= np.quantile(values, value_quantile)
+    kept = np.flatnonzero(keep)
+    order = kept[np.argsort(log_density[kept], kind="stable")]
+    if len(order) < n and values is not None:
+        dropped = np.flatnonzero(~keep)
+        order = np.concatenate([order, dropped[np.argsort(-values[dropped], kind="stable")]])
+    if len(order) == 0:
+        return order.astype(np.int64), keep
+    return np.resize(order, n).astype(np.int64), keep
+
+
+@register_sampler
+class MegaSampler(GoalSampler):
+    """MEGA (Pitis et al., ICML 2020): each goal set is the ``n`` achieved goals of lowest estimated density.
+
+    Every outer iteration:
+
+    1. *achieved goals*: off-policy learners' replay buffer (``model.replay_buffer.observations["achieved_goal"]``,
+       every step the learner stored); on-policy learners, which keep no replay buffer, use a bank of achieved
+       goals of their own rollouts: each outer iteration adds the achieved goals of the learner's last rollout
+       (``model.rollout_buffer``, still full at the callback's rollout end), first in first out,
+       ``bank_size`` at most. The bank also holds the achieved goals of ``init_episodes`` episodes of the untrained
+       policy (env steps counted, as Goal GAN's initial fit, Sec. 4.3), which give the first goal set, while the
+       replay buffer is still empty. The wrapper's episode records hold desired goals, not achieved ones: they are
+       not used. With no achieved goal at all (``init_episodes=0``), the first set is uniform in the goal box;
+    2. *density*: a Gaussian KDE with bandwidth ``mega_bandwidth`` fitted to ``mega_kde_samples`` achieved goals
+       drawn with replacement, standardised by their mean and standard deviation (mrl's ``RawKernelDensity``: the
+       bandwidth is relative to the achieved goals' spread, so one value suits every goal space);
+    3. *candidates*: ``mega_n_candidates`` achieved goals drawn without replacement (as many as there are, if
+       fewer), scored by the KDE;
+    4. *value cutoff*: the critic's value of each candidate from a start state of the label env (a fresh reset:
+       no env step): ``min_i Q_i(s0, pi(s0, g), g)`` with the deterministic action for actor-critic off-policy
+       learners (SAC, TD3; TQC: the quantiles' mean), ``V(s0, g)`` for on-policy actor-critics (PPO, TRPO); a
+       learner with neither (DQN) gets no cutoff. Candidates below ``mega_value_cutoff`` or the
+       ``mega_value_quantile`` quantile of the candidates' values are dropped (used only if too few remain);
+    5. *selection*: the ``n`` lowest-density remaining candidates, clipped to the goal box. mrl takes the argmin
+       of density per env and episode; here the callback sets one goal set per iteration and every episode draws a
+       goal from it uniformly, so the ``n`` lowest-density candidates make every episode's goal one of the rarest
+       reachable ones, deterministically. Sampling in proportion to inverse density (mrl's ``randomize``) would
+       mostly return the bulk of the achieved-goal distribution when ``n`` is large, which MEGA is designed to avoid.
+
+    Logged: ``curriculum/mega_log_density_mean`` (chosen goals), ``curriculum/mega_candidate_log_density_mean``,
+    ``curriculum/mega_value_kept_fraction`` (candidates that passed the cutoff; NaN without a critic) and
+    ``curriculum/mega_achieved_goals`` (how many achieved goals the density is estimated from).
+    """
+
+    name = "mega"
+    #: Capacity of the on-policy achieved-goal bank (first in, first out).
+    bank_size: int = 100_000
+
+    def __init__(self, callback: GoalGANCallback):
+        super().__init__(callback)
+        self.bank: np.ndarray | None = None
+
+    @classmethod
+    def check_kwargs(cls, callback: GoalGANCallback) -> None:
+        super().check_kwargs(callback)
+        if callback.mega_n_candidates < callback.n_goals:
+            raise ValueError(
+                f"method 'mega' chooses n_goals={callback.n_goals} of mega_n_candidates={callback.mega_n_candidates} "
+                "candidates: need mega_n_candidates >= n_goals"
+            )
+        if callback.mega_kde_samples < 1 or not callback.mega_bandwidth > 0:
+            raise ValueError("method 'mega' needs mega_kde_samples >= 1 and mega_bandwidth > 0")
+        if not 0.0 <= callback.mega_value_quantile < 1.0:
+            raise ValueError(f"mega_value_quantile must be in [0, 1), got {callback.mega_value_quantile}")
+
+    # -- achieved goals ---------------------------------------------------------------------------------------------
+    def setup(self) -> None:
+        cb = self.callback
+        if self.bank is None:
+            self.bank = np.zeros((0, cb.adapter.goal_dim), dtype=np.float32)
+        model = cb.model
+        buffer = getattr(model, "replay_buffer", None)
+        if buffer is None:
+            buffer = getattr(model, "rollout_buffer", None)
+        if buffer is None:
+            raise ValueError(
+                f"method 'mega' reads achieved goals from the learner's replay or rollout buffer: "
+                f"{type(model).__name__} has neither"
+            )
+        observations = getattr(buffer, "observations", None)
+        if not isinstance(observations, dict) or "achieved_goal" not in observations:
+            raise ValueError(
+                f"method 'mega' needs the achieved goals in {type(model).__name__}'s {type(buffer).__name__}: "
+                "a Dict observation space with an 'achieved_goal' key (MultiInputPolicy on the goal env)"
+            )
+
+    def _replay_buffer(self) -> Any | None:
+        """The learner's replay buffer when it holds a transition, else None."""
+        buffer = getattr(self.callback.model, "replay_buffer", None)
+        if buffer is None or (not buffer.full and buffer.pos == 0):
+            return None
+        return buffer
+
+    def _add_to_bank(self, achieved: np.ndarray) -> None:
+        assert self.bank is not None
+        achieved = np.asarray(achieved, dtype=np.float32).reshape(-1, self.callback.adapter.goal_dim)
+        self.bank = np.concatenate([self.bank, achieved])[-self.bank_size :]
+
+    def _draw(self, k: int, replace: bool) -> np.ndarray:
+        """``k`` achieved goals (fewer, without replacement, if there are fewer), from the replay buffer or the bank."""
+        cb = self.callback
+        buffer = self._replay_buffer()
+        if buffer is None:
+            assert self.bank is not None
+            total = len(self.bank)
+        else:
+            rows = buffer.buffer_size if buffer.full else buffer.pos
+            total = rows * buffer.n_envs
+        if total == 0:
+            return np.zeros((0, cb.adapter.goal_dim), dtype=np.float32)
+        idx = cb.rng.integers(total, size=k) if replace else cb.rng.choice(total, size=min(k, total), replace=False)
+        if buffer is None:
+            return self.bank[idx]
+        return buffer.observations["achieved_goal"][idx // buffer.n_envs, idx % buffer.n_envs].reshape(len(idx), -1)
+
+    def n_achieved(self) -> int:
+        """How many achieved goals the density is estimated from."""
+        buffer = self._replay_buffer()
+        if buffer is None:
+            assert self.bank is not None
+            return len(self.bank)
+        return (buffer.buffer_size if buffer.full else buffer.pos) * buffer.n_envs
+
+    def initialise(self) -> None:
+        cb = self.callback
+        if cb.init_episodes > 0:
+            self._add_to_bank(cb._achieved_goals_of_current_policy(cb.init_episodes))
+
+    def update(self, goals: np.ndarray, labels: np.ndarray) -> dict[str, float]:
+        """On-policy learners: add the achieved goals of the last rollout to the bank (once per outer iteration)."""
+        model = self.callback.model
+        rollout = getattr(model, "rollout_buffer", None)
+        if getattr(model, "replay_buffer", None) is None and rollout is not None and rollout.full:
+            achieved = np.asarray(rollout.observations["achieved_goal"], dtype=np.float32)
+            vec_normalize = model.get_vec_normalize_env()
+            if vec_normalize is not None and vec_normalize.norm_obs and "achieved_goal" in (vec_normalize.norm_obs_keys
+                                                                                           or []):
+                # The rollout buffer stores normalised observations; the replay buffer, the original ones.
+                achieved = vec_normalize._unnormalize_obs(achieved, vec_normalize.obs_rms["achieved_goal"])
+            self._add_to_bank(achieved)
+        return super().update(goals, labels)
+
+    # -- scoring ----------------------------------------------------------------------------------------------------
+    def log_density(self, points: np.ndarray, kde_samples: np.ndarray) -> np.ndarray:
+        """Log density of ``points`` under the KDE of ``kde_samples``, both standardised by ``kde_samples``' mean
+        and standard deviation (+ 1e-4, as mrl)."""
+        mean = kde_samples.mean(axis=0)
+        std = kde_samples.std(axis=0) + 1e-4
+        return gaussian_kde_log_density((points - mean) / std, (kde_samples - mean) / std, self.callback.mega_bandwidth)
+
+    def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
+        """The critic's value of pursuing each goal from a start state of the label env (a reset, no env step):
+        ``min_i Q_i(s0, pi(s0, g), g)`` for off-policy actor-critics, ``V(s0, g)`` for on-policy ones, None for a
+        learner with neither."""
+        cb = self.callback
+        assert cb.label_env is not None
+        policy = cb.model.policy
+        critic = getattr(policy, "critic", None)
+        if critic is None and not hasattr(policy, "predict_values"):
+            return None
+        start, _ = cb.label_env.env.reset(seed=int(cb.rng.integers(2**31)))
+        obs = {key: np.repeat(np.asarray(value)[None], len(goals), axis=0) for key, value in start.items()}
+        obs["desired_goal"] = np.asarray(goals, dtype=obs["desired_goal"].dtype)
+        vec_normalize = cb.model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            obs = vec_normalize.normalize_obs(obs)
+        with th.no_grad():
+            obs_tensor, _ = policy.obs_to_tensor(obs)
+            if critic is not None:
+                actions = policy._predict(obs_tensor, deterministic=True)
+                q = critic(obs_tensor, actions)
+                if isinstance(q, (tuple, list)):  # SAC / TD3: one (batch, 1) tensor per critic
+                    value = th.cat(list(q), dim=1).min(dim=1).values
+                else:  # TQC: (batch, n_critics, n_quantiles)
+                    value = q.reshape(len(goals), q.shape[1], -1).mean(dim=2).min(dim=1).values
+            else:
+                value = policy.predict_values(obs_tensor).reshape(-1)
+        return value.cpu().numpy().astype(np.float64)
+
+    def sample(self, n: int) -> np.ndarray:
+        cb = self.callback
+        kde_samples = self._draw(cb.mega_kde_samples, replace=True)
+        cb.logger.record("curriculum/mega_achieved_goals", self.n_achieved())
+        if len(kde_samples) == 0:  # nothing achieved yet (init_episodes=0 and an empty buffer)
+            return cb.adapter.sample_uniform(cb.rng, n)
+        candidates = self._draw(cb.mega_n_candidates, replace=False).astype(np.float64)
+        log_density = self.log_density(candidates, kde_samples.astype(np.float64))
+        use_cutoff = cb.mega_value_cutoff is not None or cb.mega_value_quantile > 0
+        values = self.goal_values(candidates.astype(np.float32)) if use_cutoff else None
+        chosen, keep = select_low_density(log_density, n, values, cb.mega_value_cutoff, cb.mega_value_quantile)
+        cb.logger.record("curriculum/mega_log_density_mean", float(log_density[chosen].mean()))
+        cb.logger.record("curriculum/mega_candidate_log_density_mean", float(log_density.mean()))
+        cb.logger.record("curriculum/mega_value_kept_fraction", float(keep.mean()) if values is not None else np.nan)
+        goals = np.clip(candidates[chosen], cb.adapter.goal_low, cb.adapter.goal_high)
+        return goals.astype(np.float32)
+
+    # -- persistence ------------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """The on-policy achieved-goal bank (the replay buffer is the learner's, saved with it)."""
+        return {"bank": None if self.bank is None else self.bank.copy()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("bank") is not None:
+            self.bank = np.asarray(state["bank"], dtype=np.float32)
