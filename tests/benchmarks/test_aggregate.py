@@ -38,7 +38,7 @@ def test_aggregate_interpolates_censors_and_writes_tables(agg, tmp_path):
     _write(tmp_path, "umaze_sac_neg", "goalgan", 2, [(0, 0.3), (1000, 0.9), (2500, 1.0)])
     _write(tmp_path, "umaze_sac_neg", "uniform", 0, [(0, 0.2), (1000, 0.9), (2000, 1.0)])
     (tmp_path / "umaze_sac_neg__PointMaze_UMaze-v3.png").write_text("not a job")  # ignored
-    summaries = agg.aggregate(str(tmp_path), "coverage", every=1000, thresholds=[0.9, 0.95])
+    summaries = agg.aggregate(str(tmp_path), "coverage", every=1000, thresholds=[0.9, 0.95], include_running=True)
     goalgan, uniform = summaries
     assert (goalgan["method"], goalgan["seeds"], goalgan["common_end"]) == ("goalgan", [0, 1, 2], 2500)
     curve = goalgan["curve"]
