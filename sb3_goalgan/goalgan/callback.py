@@ -562,11 +562,13 @@ class GoalGANCallback(BaseCallback):
         """Everything a resumed run needs to continue the same curriculum.
 
         That includes the outer-iteration clock and, during training, the outcomes of the episodes finished since
-        the last outer iteration (taken from the envs and kept here until that iteration labels them), so that a
-        run resumed from a checkpoint saved mid-iteration labels its goals from the same episodes.
+        the last outer iteration (read from the envs, which keep them until that iteration labels them), so that a
+        run resumed from a checkpoint saved mid-iteration labels its goals from the same episodes. Reading changes
+        nothing: saving twice, or saving and going on, labels each episode once.
         """
+        records = list(self._carried_records)
         if getattr(self, "model", None) is not None and self.model.get_env() is not None and self.goals is not None:
-            self._carried_records += self.training_env.env_method("pop_episode_records")
+            records += self.training_env.env_method("episode_records")
         return {
             "method": self.method,
             "gan": None if self.gan is None else self.gan.state_dict(),
@@ -578,7 +580,7 @@ class GoalGANCallback(BaseCallback):
             "curriculum_seconds": self.curriculum_seconds,
             "label_history": list(self.label_history),
             "last_iteration_step": self._last_iteration_step,
-            "episode_records": list(self._carried_records),
+            "episode_records": records,
             "sampler": self.sampler.state_dict(),
             "success_model": None if self.success_model is None else self.success_model.state_dict(),
             "old_goals": None if self.old_goals is None else self.old_goals.state_dict(),

@@ -94,9 +94,15 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.reward_type = reward_type
 
     def pop_episode_records(self) -> dict[str, np.ndarray]:
-        """Outcomes of the episodes finished since the last call: ``goal_id`` (index into the goal set
-        that was current then, -1 for the env's own goals), ``goal`` and ``success``."""
-        records, self._records = self._records, []
+        """:meth:`episode_records`, then forget them (the callback labels each episode once)."""
+        records = self.episode_records()
+        self._records = []
+        return records
+
+    def episode_records(self) -> dict[str, np.ndarray]:
+        """Outcomes of the episodes finished since the last :meth:`pop_episode_records`: ``goal_id`` (index into
+        the goal set that was current then, -1 for the env's own goals), ``goal`` and ``success``."""
+        records = self._records
         dim = self.adapter.goal_dim
         return {
             "goal_id": np.array([r[0] for r in records], dtype=np.int64),

@@ -167,6 +167,21 @@ def test_curriculum_state_round_trips(tmp_path):
         other.init_callback(model2)
 
 
+def test_saving_the_curriculum_leaves_the_envs_episode_records_alone():
+    """state_dict() reads the episodes not yet labelled; it must not take them from the envs (a save in the middle
+    of an iteration would otherwise change what that iteration labels)."""
+    env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
+    model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64, seed=0)
+    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=10_000, init_episodes=1, seed=0)
+    model.learn(640, callback=cb)  # no outer iteration yet: every finished episode is still unlabelled
+    pending = sum(len(r["goal_id"]) for r in env.env_method("episode_records"))
+    assert pending > 0
+    first, second = cb.state_dict(), cb.state_dict()
+    assert sum(len(r["goal_id"]) for r in first["episode_records"]) == pending
+    assert sum(len(r["goal_id"]) for r in second["episode_records"]) == pending
+    assert sum(len(r["goal_id"]) for r in env.env_method("episode_records")) == pending
+
+
 def test_tiny_curriculum_raises_coverage():
     """Goal GAN with PPO on the 2-D point mass: coverage of the feasible grid rises from near zero."""
     run = run_curriculum(
