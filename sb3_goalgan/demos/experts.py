@@ -30,6 +30,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_goalgan.goals.maze import MazeGrid
+
 ObsDict = dict[str, np.ndarray]
 
 # Displacement (m) that maps to a full-scale Fetch action: the env moves the mocap by at most
@@ -224,13 +226,7 @@ class PointMazeExpert(Expert):
         lookahead: int = 4,
     ) -> None:
         super().__init__(action_space)
-        self.free = np.array([[cell != 1 for cell in row] for row in maze_map], dtype=bool)
-        self.scaling = float(maze_size_scaling)
-        self.n_rows, self.n_cols = self.free.shape
-        # Same convention as gymnasium_robotics' Maze.cell_rowcol_to_xy: the map centre is the origin,
-        # rows go down in y.
-        self.x_center = self.n_cols / 2 * self.scaling
-        self.y_center = self.n_rows / 2 * self.scaling
+        self.grid = MazeGrid(maze_map, maze_size_scaling)
         self.kp, self.kd = kp, kd
         self.clearance = clearance
         self.lookahead = lookahead
@@ -247,28 +243,26 @@ class PointMazeExpert(Expert):
         return cls(maze.maze_map, maze.maze_size_scaling, env.action_space, **kwargs)
 
     def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
-        row = int(np.floor((self.y_center - xy[1]) / self.scaling))
-        col = int(np.floor((xy[0] + self.x_center) / self.scaling))
-        return int(np.clip(row, 0, self.n_rows - 1)), int(np.clip(col, 0, self.n_cols - 1))
+        """The cell of ``xy``, clipped to the map."""
+        row, col = self.grid.cells_of(xy)[0]
+        return int(np.clip(row, 0, self.grid.n_rows - 1)), int(np.clip(col, 0, self.grid.n_cols - 1))
 
     def cell_center(self, cell: tuple[int, int]) -> np.ndarray:
-        return np.array(
-            [(cell[1] + 0.5) * self.scaling - self.x_center, self.y_center - (cell[0] + 0.5) * self.scaling]
-        )
+        return self.grid.cell_center(cell)
 
     def _neighbours(self, cell: tuple[int, int]) -> list[tuple[int, int]]:
         row, col = cell
         out = []
         for d_row, d_col in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             r, c = row + d_row, col + d_col
-            if 0 <= r < self.n_rows and 0 <= c < self.n_cols and self.free[r, c]:
+            if self.grid.is_free((r, c)):
                 out.append((r, c))
         return out
 
     def distances_to(self, goal_cell: tuple[int, int]) -> np.ndarray:
         """BFS distance (in cells) of every cell to ``goal_cell``; ``-1`` for walls and unreachable cells."""
         if goal_cell not in self._distance_cache:
-            dist = np.full(self.free.shape, -1, dtype=np.int64)
+            dist = np.full(self.grid.walls.shape, -1, dtype=np.int64)
             dist[goal_cell] = 0
             queue = deque([goal_cell])
             while queue:
@@ -292,10 +286,7 @@ class PointMazeExpert(Expert):
         return path
 
     def _all_free(self, xy: np.ndarray) -> bool:
-        rows = np.floor((self.y_center - xy[:, 1]) / self.scaling).astype(np.int64)
-        cols = np.floor((xy[:, 0] + self.x_center) / self.scaling).astype(np.int64)
-        inside = (rows >= 0) & (rows < self.n_rows) & (cols >= 0) & (cols < self.n_cols)
-        return bool(inside.all() and self.free[rows, cols].all())
+        return bool(self.grid.free_mask(xy).all())
 
     def in_sight(self, start: np.ndarray, end: np.ndarray) -> bool:
         """Whether a ball of radius ``clearance`` can travel in a straight line from ``start`` to ``end``."""

@@ -16,6 +16,51 @@ import numpy as np
 
 from sb3_goalgan.goals.base import GoalAdapter, _check_n, rewrap_observation
 
+
+class MazeGrid:
+    """A Gymnasium-Robotics maze layout as a grid of cells: which cells are free, and cell <-> ``(x, y)``.
+
+    The convention of ``Maze.cell_rowcol_to_xy``: the map centre is the origin, columns go right in x and rows
+    go down in y. Cells are free unless exactly ``1`` (``"r"``, ``"g"``, ``"c"`` and ``0`` are all open floor).
+    The one place this geometry lives (the goal adapter and the scripted maze expert both use it).
+
+    :param maze_map: rows of cells, as ``Maze.maze_map``
+    :param scaling: side of one cell (``maze_size_scaling``)
+    """
+
+    def __init__(self, maze_map: list[list[int | str]], scaling: float) -> None:
+        self.walls = np.array([[cell == 1 for cell in row] for row in maze_map], dtype=bool)
+        self.scaling = float(scaling)
+        self.n_rows, self.n_cols = self.walls.shape
+        self.x_center = self.n_cols / 2 * self.scaling
+        self.y_center = self.n_rows / 2 * self.scaling
+
+    def cell_center(self, cell: np.ndarray | tuple[int, int]) -> np.ndarray:
+        """``(x, y)`` of a cell's centre."""
+        row, col = cell
+        return np.array([(col + 0.5) * self.scaling - self.x_center, self.y_center - (row + 0.5) * self.scaling])
+
+    def cells_of(self, points: np.ndarray) -> np.ndarray:
+        """Integer ``(row, col)`` of each point, shape ``(n, 2)`` (may lie outside the map)."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        rows = np.floor((self.y_center - points[:, 1]) / self.scaling).astype(np.int64)
+        cols = np.floor((points[:, 0] + self.x_center) / self.scaling).astype(np.int64)
+        return np.stack([rows, cols], axis=1)
+
+    def is_free(self, cell: tuple[int, int]) -> bool:
+        """Whether ``(row, col)`` is inside the map and not a wall."""
+        row, col = cell
+        return 0 <= row < self.n_rows and 0 <= col < self.n_cols and not self.walls[row, col]
+
+    def free_mask(self, points: np.ndarray) -> np.ndarray:
+        """Per point (finite, shape ``(n, 2)``): whether it lies in a free cell of the map."""
+        cells = self.cells_of(points)
+        rows, cols = cells[:, 0], cells[:, 1]
+        inside = (rows >= 0) & (rows < self.n_rows) & (cols >= 0) & (cols < self.n_cols)
+        free = np.zeros(len(cells), dtype=bool)
+        free[inside] = ~self.walls[rows[inside], cols[inside]]
+        return free
+
 #: Success radius hard-coded in Gymnasium-Robotics' ``MazeEnv`` (``compute_reward``, ``compute_terminated``).
 MAZE_DISTANCE_THRESHOLD = 0.45
 
@@ -56,11 +101,8 @@ class MazeAdapter(GoalAdapter):
             )
         maze = unwrapped.maze
         self.maze_map = [list(row) for row in maze.maze_map]
-        self.scaling = float(maze.maze_size_scaling)
-        self.x_center = float(maze.x_map_center)
-        self.y_center = float(maze.y_map_center)
-        # Cells are free unless exactly 1: "r", "g", "c" and 0 are all open floor.
-        self.walls = np.array([[cell == 1 for cell in row] for row in self.maze_map], dtype=bool)
+        self.grid = MazeGrid(self.maze_map, maze.maze_size_scaling)
+        self.scaling, self.walls = self.grid.scaling, self.grid.walls
         self.free_cells = np.argwhere(~self.walls)  # (n_free, 2) of (row, col), row-major order
         if len(self.free_cells) == 0:
             raise ValueError(f"{type(unwrapped).__name__}'s maze has no free cell")
@@ -83,7 +125,7 @@ class MazeAdapter(GoalAdapter):
             start_cell = (int(self.free_cells[0][0]), int(self.free_cells[0][1]))
         if start_cell is not None:
             start_cell = (int(start_cell[0]), int(start_cell[1]))
-            if not self._cell_is_free(start_cell):
+            if not self.grid.is_free(start_cell):
                 raise ValueError(f"start_cell {start_cell} is a wall or outside the maze")
         self.start_cell: tuple[int, int] | None = start_cell
         self.start_pos = None if start_pos is None else np.asarray(start_pos, dtype=np.float64).reshape(2)
@@ -93,30 +135,17 @@ class MazeAdapter(GoalAdapter):
 
     # --- geometry ------------------------------------------------------------------------------------------------
     def cell_center(self, cell: np.ndarray | tuple[int, int]) -> np.ndarray:
-        """``(x, y)`` of a cell's centre (same convention as ``Maze.cell_rowcol_to_xy``)."""
-        row, col = cell
-        return np.array([(col + 0.5) * self.scaling - self.x_center, self.y_center - (row + 0.5) * self.scaling])
+        """``(x, y)`` of a cell's centre (:meth:`MazeGrid.cell_center`)."""
+        return self.grid.cell_center(cell)
 
     def cells_of(self, points: np.ndarray) -> np.ndarray:
-        """Integer ``(row, col)`` of each point, shape ``(n, 2)`` (may lie outside the map)."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        rows = np.floor((self.y_center - points[:, 1]) / self.scaling).astype(int)
-        cols = np.floor((points[:, 0] + self.x_center) / self.scaling).astype(int)
-        return np.stack([rows, cols], axis=1)
-
-    def _cell_is_free(self, cell: tuple[int, int]) -> bool:
-        row, col = cell
-        return 0 <= row < self.walls.shape[0] and 0 <= col < self.walls.shape[1] and not self.walls[row, col]
+        """Integer ``(row, col)`` of each point (:meth:`MazeGrid.cells_of`)."""
+        return self.grid.cells_of(points)
 
     def is_feasible(self, goals: np.ndarray) -> np.ndarray:
         goals = self.check_goals(goals, owner="MazeAdapter.is_feasible", finite=False, dtype=np.float64)
         finite = np.isfinite(goals).all(axis=1)  # NaN / inf goals are infeasible, not an error
-        cells = self.cells_of(np.where(finite[:, None], goals, 0.0))
-        rows, cols = cells[:, 0], cells[:, 1]
-        inside = finite & (rows >= 0) & (rows < self.walls.shape[0]) & (cols >= 0) & (cols < self.walls.shape[1])
-        free = np.zeros(len(cells), dtype=bool)
-        free[inside] = ~self.walls[rows[inside], cols[inside]]
-        return free
+        return finite & self.grid.free_mask(np.where(finite[:, None], goals, 0.0))
 
     def feasible_goals(self) -> np.ndarray:
         # Centres of a cell_grid x cell_grid sub-grid: never on a cell border, so never ambiguous between a
@@ -190,7 +219,7 @@ class MazeAdapter(GoalAdapter):
         for row, col in np.argwhere(self.walls):
             x, y = self.cell_center((row, col))
             ax.add_patch(Rectangle((x - s / 2, y - s / 2), s, s, facecolor="0.35", edgecolor="none", zorder=0))
-        n_rows, n_cols = self.walls.shape
-        ax.set_xlim(-self.x_center, n_cols * s - self.x_center)
-        ax.set_ylim(self.y_center - n_rows * s, self.y_center)
+        grid = self.grid
+        ax.set_xlim(-grid.x_center, grid.n_cols * s - grid.x_center)
+        ax.set_ylim(grid.y_center - grid.n_rows * s, grid.y_center)
         ax.set_aspect("equal")
