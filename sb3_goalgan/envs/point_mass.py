@@ -35,6 +35,13 @@ def default_distance_threshold(n_dims: int) -> float:
     return float(0.3 * np.sqrt(n_dims) / np.sqrt(2.0))
 
 
+def in_box(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Per point (last axis: coordinates): whether it lies in the closed box ``[low, high]`` (NaN: outside). The
+    point mass's feasibility test, shared by the env and its goal adapter."""
+    points = np.asarray(points)
+    return np.all((points >= low) & (points <= high), axis=-1)
+
+
 def default_feasible_bounds(n_dims: int) -> tuple[np.ndarray, np.ndarray]:
     """The feasible slab ``[-1, 1] x [-5, 5] x [-0.3, 0.3]^(N-2)`` (first ``n_dims`` entries of it for N < 2)."""
     high = np.full(max(n_dims, 2), 0.3, dtype=np.float32)
@@ -136,8 +143,7 @@ class PointMassEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     def is_feasible(self, points: np.ndarray) -> np.ndarray:
         """Bool array: which points lie inside the feasible region."""
-        points = np.asarray(points)
-        return np.all((points >= self.feasible_low) & (points <= self.feasible_high), axis=-1)
+        return in_box(points, self.feasible_low, self.feasible_high)
 
     # --- gymnasium API -------------------------------------------------------------------------------------------
     def _get_obs(self) -> dict[str, np.ndarray]:

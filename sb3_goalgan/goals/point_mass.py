@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_goalgan.envs.point_mass import PointMassEnv
+from sb3_goalgan.envs.point_mass import PointMassEnv, in_box
 from sb3_goalgan.goals.base import GoalAdapter, _check_n, check_bounds
 
 
@@ -78,7 +78,7 @@ class PointMassAdapter(GoalAdapter):
         # NaN / inf goals are simply infeasible here, not an error.
         goals = self.check_goals(goals, owner="PointMassAdapter.is_feasible", finite=False,
                                  dtype=np.float64)
-        return np.all((goals >= self.feasible_low) & (goals <= self.feasible_high), axis=1)
+        return in_box(goals, self.feasible_low, self.feasible_high)
 
     def sample_feasible(self, rng: np.random.Generator, n: int) -> np.ndarray:
         n = _check_n(n, "PointMassAdapter.sample_feasible")
