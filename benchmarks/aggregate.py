@@ -56,14 +56,18 @@ class Group:
         return np.stack([np.interp(grid, steps, values) for steps, values in
                          (self.curves[s] for s in self.seeds)])
 
-    def steps_to(self, threshold: float) -> list[tuple[int, bool]]:
-        """Per seed: ``(env steps of the first evaluation >= threshold, False)`` or ``(last step, True)`` if it
-        never got there (censored)."""
+    def steps_to(self, threshold: float, horizon: float | None = None) -> list[tuple[int, bool]]:
+        """Per seed: ``(env steps of the first evaluation >= threshold, False)`` or, if it never got there,
+        ``(last step, True)`` (censored). With ``horizon`` only evaluations up to it count and every seed that
+        misses is censored there, so that methods run for different budgets compare on the same footing."""
         out = []
         for seed in self.seeds:
             steps, values = self.curves[seed]
+            if horizon is not None:
+                steps, values = steps[steps <= horizon], values[steps <= horizon]
             hit = np.flatnonzero(values >= threshold)
-            out.append((int(steps[hit[0]]), False) if len(hit) else (int(steps[-1]), True))
+            end = int(horizon) if horizon is not None else int(steps[-1])
+            out.append((int(steps[hit[0]]), False) if len(hit) else (end, True))
         return out
 
 
@@ -92,8 +96,9 @@ def _interval(values: np.ndarray) -> dict[str, Any]:
     return {"mean": float(np.mean(values)), "ci95": [float(low), float(high)], "per_seed": values.tolist()}
 
 
-def summarize_group(group: Group, every: int, thresholds: Sequence[float]) -> dict[str, Any]:
-    """The aggregate of one group (JSON-ready)."""
+def summarize_group(group: Group, every: int, thresholds: Sequence[float],
+                    horizon: float | None = None) -> dict[str, Any]:
+    """The aggregate of one group (JSON-ready); ``horizon``: see :meth:`Group.steps_to`."""
     end = group.common_end
     grid = np.arange(0, end + 1, every, dtype=np.float64)
     if grid[-1] != end:
@@ -110,7 +115,7 @@ def summarize_group(group: Group, every: int, thresholds: Sequence[float]) -> di
         "steps_to": {},
     }
     for threshold in thresholds:
-        hits = group.steps_to(threshold)
+        hits = group.steps_to(threshold, horizon)
         steps = np.array([s for s, _ in hits], dtype=np.float64)
         out["steps_to"][str(threshold)] = {**_interval(steps), "censored": [c for _, c in hits],
                                           "n_censored": int(sum(c for _, c in hits))}
@@ -174,8 +179,9 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
     compared with each other), ``threshold``, ``command`` and optionally ``at`` (env steps; default: the last step
     every seed of every method reached). A comparison is stated only where the 95% intervals separate.
     """
-    lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold: "
-             "mean [95% CI] (per seed; + never) | verdict (95% intervals) |", "|---|---|---|---|---|"]
+    lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold "
+             "within them: mean [95% CI] (per seed; + not reached) | verdict (95% intervals) |",
+             "|---|---|---|---|---|"]
     for row in rows:
         found = [(m, groups[(row["suite"], row["env"], m)]) for m in row["methods"]
                  if (row["suite"], row["env"], m) in groups]
@@ -183,7 +189,8 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
             continue
         at = row.get("at") or min(g.common_end for _, g in found)
         values = {m: _at(g, at) for m, g in found}
-        to = {m: summarize_group(g, max(1, at), [row["threshold"]])["steps_to"][str(row["threshold"])]
+        # Steps to the threshold within the same horizon for every method (a method run longer is not penalised).
+        to = {m: summarize_group(g, max(1, at), [row["threshold"]], horizon=at)["steps_to"][str(row["threshold"])]
               for m, g in found}
         seeds = ", ".join(f"{m} {len(g.seeds)}" for m, g in found)
         at_cell = "; ".join(f"{m} {v['mean']:.3f} {_ci(v, '{:.3f}'.format)}" for m, v in values.items())

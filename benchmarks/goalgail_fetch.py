@@ -266,6 +266,8 @@ def run_job(demos_kind: str, method: str, seed: int, args: argparse.Namespace) -
         print(f"run {name}", flush=True)
     print(f"  demos: {json.dumps(demo_info)}", flush=True)
     history: list[tuple[int, float]] = [tuple(row) for row in meta["history"]]  # type: ignore[misc]
+    if history:
+        write_curve(csv_path, method, seed, history)  # the checkpoint's rows: drops any measured after it
 
     def evaluate() -> None:
         eval_start = time.time()

@@ -166,6 +166,9 @@ def run_job(
             return
         if done_steps is not None:
             print(f"extend {name} from {done_steps} to {budget} env steps")
+            # Until the extension ends the job is unfinished (its CSV grows past the JSON's env steps): the
+            # summary goes, and comes back from the run's own record when the extended job ends.
+            os.remove(json_path)
     if os.path.exists(csv_path) and not has_checkpoint:
         os.remove(csv_path)  # an interrupted job without a checkpoint restarts from scratch
     callback_kwargs = {**cfg["callback_kwargs"], **(callback_overrides or {})}

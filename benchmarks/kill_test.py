@@ -176,6 +176,7 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
             print(f"job finished after {len(events)} kills; starting it over to place the remaining kills")
             shutil.rmtree(results)
             os.makedirs(results)
+            committed_rows.clear()  # the earlier job's checkpoints are gone with it
             continue
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()

@@ -39,6 +39,7 @@ import csv
 import ctypes
 import dataclasses
 import fcntl
+import functools
 import os
 import shutil
 import signal
@@ -257,13 +258,23 @@ def is_done(suite_dir: str, job: Job) -> bool:
 BUSY = -1000
 
 
-def die_with_parent() -> None:
+def _libc() -> Any:
+    """libc (Linux), for ``prctl``; ``None`` elsewhere. Loaded in the parent, before a fork: a ``dlopen`` in a
+    freshly forked child of a multithreaded process (a Ray worker, the pool's manager thread) can deadlock."""
+    return ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def die_with_parent(parent_pid: int, libc: Any) -> None:
     """Linux: this process gets SIGKILL when its parent dies, so that killing the suite (even with SIGKILL) takes
-    its pool workers and their training processes down instead of leaving orphans that write into job folders."""
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    its pool workers and their training processes down instead of leaving orphans that write into job folders.
+
+    :param parent_pid: the pid of the parent that forked this process; if it is no longer the parent (it died
+        before ``prctl`` took effect and this process was re-parented, to init or to a subreaper), exit now
+    :param libc: :func:`_libc` of the parent
+    """
+    if libc is not None:
         libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        if os.getppid() == 1:  # the parent died before prctl took effect
+        if os.getppid() != parent_pid:
             os._exit(1)
 
 
@@ -303,7 +314,7 @@ def run_job(job: Job, suite_dir: str) -> dict[str, Any]:
             log.write(" ".join(cmd) + "\n")
             log.flush()
             proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT, pass_fds=(lock,),
-                                  preexec_fn=die_with_parent)
+                                  preexec_fn=functools.partial(die_with_parent, os.getpid(), _libc()))
         end = time.time()
         record.update(command=cmd, start=start, end=end, duration=end - start, returncode=proc.returncode)
         run_info = _read_record(paths["run"]) if os.path.exists(paths["run"]) else None
@@ -330,7 +341,8 @@ def _report(record: dict[str, Any], done: int, total: int) -> None:
 def run_local(jobs: Sequence[Job], suite_dir: str, workers: int, total: int, n_done: int) -> list[dict[str, Any]]:
     """Jobs in a process pool of ``workers`` processes (each job's own training process has 1 torch thread)."""
     records = []
-    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=die_with_parent) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=die_with_parent,
+                             initargs=(os.getpid(), _libc())) as pool:
         pending = {}
         for job in jobs:
             pending[pool.submit(run_job, job, suite_dir)] = job

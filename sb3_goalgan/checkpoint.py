@@ -76,6 +76,14 @@ def _normalizer_count(venv: VecNormalize) -> float:
     return float(next(iter(rms.values())).count if isinstance(rms, dict) else rms.count)
 
 
+def _sweep_dead_writers(folder: str) -> None:
+    """Delete the staging / trash folders under ``folder`` whose writer (the pid in the name) is gone."""
+    for name in os.listdir(folder):
+        match = re.match(r"^\.(?:staging|trash)-(\d+)-", name)
+        if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
+            shutil.rmtree(os.path.join(folder, name), ignore_errors=True)
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -172,13 +180,11 @@ class TrainingCheckpoint:
     def _collect_garbage(self, anchor: str) -> None:
         """Keep ``anchor`` (the snapshot just saved or loaded), anything newer and the ``keep - 1`` snapshots just
         before it; drop older ones, and the staging / trash folders of writers that are gone (killed midway)."""
-        older = [path for _, path in self._snapshots() if path < anchor]
+        anchor_number = int(_SNAPSHOT.match(os.path.basename(anchor)).group(1))  # type: ignore[union-attr]
+        older = [path for number, path in self._snapshots() if number < anchor_number]
         for path in older[self.keep - 1:]:
             self._remove_tree(path)
-        for name in os.listdir(self.folder):
-            match = re.match(r"^\.(?:staging|trash)-(\d+)-", name)
-            if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
-                shutil.rmtree(os.path.join(self.folder, name), ignore_errors=True)
+        _sweep_dead_writers(self.folder)
 
     @staticmethod
     def _remove_tree(path: str) -> None:
@@ -265,7 +271,8 @@ class TrainingCheckpoint:
         one), the callback's state loaded into ``callback``, the RNG states restored; returns
         ``(model, venv, meta)`` with ``meta["resumed"]`` incremented. A snapshot that fails to load is reported
         and the previous one tried; :class:`CheckpointError` if none loads."""
-        errors = []
+        errors: list[str] = []
+        failed: list[str] = []
         for _, path in self._snapshots():
             try:
                 cached = self._verified is not None and self._verified[0] == path
@@ -273,6 +280,7 @@ class TrainingCheckpoint:
                 model, loaded_venv = self._load_snapshot(path, manifest, model_class, venv, callback, load_kwargs)
             except (CheckpointError, OSError, EOFError, ValueError, RuntimeError) as exc:
                 errors.append(str(exc))
+                failed.append(path)
                 warnings.warn(f"skipping a checkpoint that does not load: {exc}", stacklevel=2)
                 continue
             rng = th.load(os.path.join(path, "rng.pt"), weights_only=False)
@@ -280,6 +288,10 @@ class TrainingCheckpoint:
             np.random.set_state(rng["numpy"])
             random.setstate(rng["python"])
             self._verified = (path, manifest)
+            # Newer snapshots that failed are dropped (reported above): left in place they would count among the
+            # ``keep`` newest at the next save and push the good one just loaded out.
+            for damaged in failed:
+                self._remove_tree(damaged)
             self._collect_garbage(path)
             meta = dict(manifest["meta"])
             meta["resumed"] = meta.get("resumed", 0) + 1
@@ -292,3 +304,6 @@ class TrainingCheckpoint:
         self._verified = None
         if os.path.isdir(self.folder):
             self._remove_tree(self.folder)
+        parent = os.path.dirname(os.path.abspath(self.folder))
+        if os.path.isdir(parent):
+            _sweep_dead_writers(parent)  # a whole folder left in the trash by a kill during an earlier remove()

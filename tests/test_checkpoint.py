@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -55,7 +56,21 @@ def test_damaged_newest_snapshot_falls_back_to_the_previous_one(tmp_path):
             assert fresh.latest() == second
         loaded, _, meta = fresh.load(SAC, make_curriculum_env(PM2, seed=0))
         assert meta["step"] == 200 and loaded.num_timesteps == 200 and loaded.replay_buffer.pos == 200
+        assert not os.path.exists(third)
         _restore(third)
+
+    # A damaged newest snapshot is dropped once the previous one has loaded, so that the next save keeps that
+    # good one as its fallback (instead of the damaged one).
+    _copy_tree(third, third + ".good")
+    open(os.path.join(third, "rng.pt"), "r+b").truncate(3)
+    fresh = TrainingCheckpoint(ckpt.folder, keep=2)
+    with pytest.warns(UserWarning, match="rng.pt"):
+        loaded, _, _ = fresh.load(SAC, make_curriculum_env(PM2, seed=0))
+    newest = fresh.save(loaded, {"step": 200})
+    assert sorted(os.listdir(ckpt.folder)) == sorted(
+        [os.path.basename(second), os.path.basename(newest), os.path.basename(third) + ".good"])
+    shutil.rmtree(newest)
+    os.rename(third + ".good", third)
 
     # Both damaged: nothing to resume from, and load says what is wrong with each.
     os.remove(os.path.join(third, "model.zip"))
@@ -78,15 +93,11 @@ def _flip_byte(path: str) -> None:
 
 
 def _copy_tree(src: str, dst: str) -> None:
-    import shutil
-
     shutil.copytree(src, dst)
 
 
 def _restore(path: str) -> None:
-    import shutil
-
-    shutil.rmtree(path)
+    shutil.rmtree(path, ignore_errors=True)  # a damaged snapshot is dropped by the load that fell back
     os.rename(path + ".good", path)
 
 

@@ -202,6 +202,18 @@ def run_curriculum(
     eval_goals = eval_adapter.feasible_goals()
     start = time.perf_counter() - run.wall_seconds
 
+    def write_csv() -> None:
+        # Rewritten whole (and atomically), so a resumed run never repeats a row measured after its last
+        # checkpoint and a kill mid-write never leaves a torn file.
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=RESULT_FIELDS)
+        writer.writeheader()
+        writer.writerows(run.rows)
+        atomic_write_text(csv_path, text.getvalue())
+
+    if csv_path and run.resumed:
+        write_csv()  # the checkpoint's rows: drops any row measured after it, before the kill
+
     def evaluate(env_steps: int) -> None:
         eval_start = time.perf_counter()
         result = evaluate_coverage(model, eval_env, adapter=eval_adapter, goals=eval_goals,
@@ -211,13 +223,7 @@ def run_curriculum(
         row = {"method": method, "env": env_id, "seed": seed, "env_steps": env_steps, "coverage": result.coverage}
         run.rows.append(row)
         if csv_path:
-            # Rewritten whole (and atomically), so a resumed run never repeats a row measured after its last
-            # checkpoint and a kill mid-write never leaves a torn file.
-            text = io.StringIO()
-            writer = csv.DictWriter(text, fieldnames=RESULT_FIELDS)
-            writer.writeheader()
-            writer.writerows(run.rows)
-            atomic_write_text(csv_path, text.getvalue())
+            write_csv()
         if verbose:
             print(f"[{method}/{learner}/{env_id}/seed {seed}] env steps {env_steps}: coverage {result.coverage:.3f}")
 

@@ -91,3 +91,15 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
     assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
     assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
+
+
+def test_steps_to_a_threshold_within_a_horizon(agg, tmp_path):
+    _write(tmp_path, "h", "goalgan", 0, [(0, 0.1), (500, 0.5), (800, 0.96)])  # run longer, gets there at 800
+    _write(tmp_path, "h", "uniform", 0, [(0, 0.1), (600, 0.7)])  # stops at 600 without getting there
+    groups = agg.load_groups(str(tmp_path), "coverage")
+    long_run = groups[("h", "PointMaze_UMaze-v3", "goalgan")]
+    assert long_run.steps_to(0.95) == [(800, False)]
+    assert long_run.steps_to(0.95, horizon=600) == [(600, True)]  # censored at the common horizon, not a "hit"
+    row = agg.headline_table(groups, [dict(title="T", suite="h", env="PointMaze_UMaze-v3", threshold=0.95,
+                                           methods=["goalgan", "uniform"], command="c")]).splitlines()[2]
+    assert "goalgan >= 1k [-] (1k+); uniform >= 1k [-] (1k+)" in row  # both censored at 600 (shown as 1k)
