@@ -130,3 +130,18 @@ def fetch_reach_success_rate(model: Any, normalizer: Any, n: int = 20) -> float:
         if dones[0]:
             successes.append(float(infos[0]["is_success"]))
     return float(np.mean(successes))
+
+
+def assert_same_discriminator(model: Any, loaded: Any, batches: Any) -> None:
+    """``loaded``'s discriminator gives ``model``'s logits on ``batches`` and its optimiser kept Adam's moments."""
+    import torch as th
+
+    for batch in batches:
+        with th.no_grad():
+            expected = model.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+            got = loaded.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
+        assert th.equal(expected, got)
+    saved, restored = model.discriminator.optimizer.state_dict(), loaded.discriminator.optimizer.state_dict()
+    assert saved["state"].keys() == restored["state"].keys() and len(saved["state"]) > 0
+    for key in saved["state"]:
+        assert th.equal(saved["state"][key]["exp_avg"], restored["state"][key]["exp_avg"])

@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import fetch_reach_action, fetch_reach_success_rate, record_fetch_reach
+from goalgail_helpers import (
+    assert_same_discriminator,
+    fetch_reach_action,
+    fetch_reach_success_rate,
+    record_fetch_reach,
+)
 from stable_baselines3 import DDPG, HerReplayBuffer
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -102,16 +107,7 @@ def test_save_load_round_trip(tmp_path, demos) -> None:
         a2, _ = loaded.predict(obs, deterministic=True)
         np.testing.assert_array_equal(a1, a2)
         obs, *_ = env.step(a1)
-    agent, expert = model.replay_buffer.sample_discriminator(16, 16)
-    for batch in (agent, expert):
-        with th.no_grad():
-            l1 = model.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
-            l2 = loaded.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
-        assert th.equal(l1, l2)
-    opt1, opt2 = model.discriminator.optimizer.state_dict(), loaded.discriminator.optimizer.state_dict()
-    assert opt1["state"].keys() == opt2["state"].keys() and len(opt1["state"]) > 0
-    for key in opt1["state"]:
-        assert th.equal(opt1["state"][key]["exp_avg"], opt2["state"][key]["exp_avg"])
+    assert_same_discriminator(model, loaded, model.replay_buffer.sample_discriminator(16, 16))
     # the loaded model has its demonstrations back and keeps training
     assert loaded.replay_buffer.n_demo_samples == 16
     loaded.learn(150)

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from goalgail_helpers import EP_LEN, TINY, CountingGoalEnv, counting_demos
+from goalgail_helpers import EP_LEN, TINY, CountingGoalEnv, assert_same_discriminator, counting_demos
 from gymnasium import spaces
 from stable_baselines3 import DDPG, SAC, HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -149,15 +149,7 @@ def test_ddpg_loads_a_goalgail_zip_and_goalgail_round_trips(tmp_path) -> None:
     agent, expert = model.replay_buffer.sample_discriminator(8, 8)
     for source in (path, old_path):
         loaded = GoalGAIL.load(source, env=venv, device="cpu")
-        for batch in (agent, expert):
-            with th.no_grad():
-                expected = model.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
-                got = loaded.discriminator.logits(batch.observations, batch.next_observations, batch.actions)
-            assert th.equal(expected, got)
-        saved, restored = model.discriminator.optimizer.state_dict(), loaded.discriminator.optimizer.state_dict()
-        assert saved["state"].keys() == restored["state"].keys() and len(saved["state"]) > 0
-        for key in saved["state"]:
-            assert th.equal(saved["state"][key]["exp_avg"], restored["state"][key]["exp_avg"])
+        assert_same_discriminator(model, loaded, (agent, expert))
         for key, value in model.critic.optimizer.state_dict()["state"].items():
             assert th.equal(value["exp_avg"], loaded.critic.optimizer.state_dict()["state"][key]["exp_avg"])
         assert loaded.replay_buffer.n_demo_samples == 4
