@@ -15,7 +15,6 @@ of multiples of ``--every`` up to the last step every seed of the group has reac
 from __future__ import annotations
 
 import argparse
-import csv
 import glob
 import os
 import re
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
+from sb3_goalgan.common.results import read_rows
 from sb3_goalgan.common.stats import bootstrap_ci
 
 #: ``<suite>__<env>__<method>__s<seed>.csv``: the fields never contain a double underscore.
@@ -79,8 +79,8 @@ def load_groups(folder: str, metric: str, finished_only: bool = False) -> dict[t
         match = _JOB.match(os.path.basename(path))
         if match is None or (finished_only and not os.path.exists(path[: -len(".csv")] + ".json")):
             continue
-        with open(path, newline="") as f:
-            rows = [(int(float(r["env_steps"])), float(r[metric])) for r in csv.DictReader(f)]
+        rows = [(int(r["env_steps"]), float(r[metric])) for r in read_rows(path) if metric in r]  # (other metrics:
+        # e.g. the throughput suite's steps_per_second beside the goalGAIL curves)
         if not rows:
             continue
         rows.sort()

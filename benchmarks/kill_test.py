@@ -1,25 +1,28 @@
 """Random SIGKILLs of a real benchmark job, then a rerun each time: does every job resume and end consistent?
 
-For a runner (``goalgan``: ``goalgan_coverage.py`` on the SAC + HER U-maze suite; ``goalgail``:
-``goalgail_fetch.py`` on FetchPickAndPlace), the job's own command is started in a fresh results folder and killed
-with SIGKILL (its whole process group) ``--kills`` times: half of the kills at a random moment
+For a runner (``goalgan``: a Goal GAN job of the SAC + HER U-maze suite; ``goalgail``: a goalGAIL job of the
+``expert`` FetchPickAndPlace suite), the job's command through the benchmark runner (``run.py``, which runs the
+job in a child process) is started in a fresh results folder and killed with SIGKILL (the runner's whole process
+group: the runner, its pool worker and the job's process) ``--kills`` times: half of the kills at a random moment
 (``--min-delay``-``--max-delay`` s after the start), half while a checkpoint is being written (the run's first or
 second write, after a random further delay of 0-0.5 s once its staging folder appears). After
 the last kill the command runs to the end. Counted as a failure: a rerun that exits with an error (unresumable),
 and at the end a CSV with a repeated, missing or out-of-order evaluation, a summary JSON whose env steps differ
 from the CSV's last row, or a damaged checkpoint. One JSON per runner (every kill: when, during a write or not,
-where the next run resumed) goes to ``benchmarks/results/robustness/``.
+where the next run resumed, as the job's log says) goes to ``benchmarks/results/robustness/`` (``--out``).
 
 ::
 
     python benchmarks/kill_test.py --runner goalgan --kills 20 --seed 0
     python benchmarks/kill_test.py --runner goalgail --kills 20 --seed 0
+    python benchmarks/kill_test.py --runner goalgan --kills 2 --out /tmp/kill   # a smoke run
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import fcntl
 import json
 import os
 import re
@@ -41,45 +44,79 @@ from sb3_goalgan.common.io import atomic_write_json
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "robustness")
 
-#: runner -> (script arguments, eval interval, env-step budget, job name). Small budgets of the real settings.
+#: runner -> (run.py arguments, results area, eval interval, env-step budget, job name). Small budgets of the real
+#: settings; the goalGAIL job evaluates on 10 episodes instead of the suite's 100 (a job option override).
 RUNNERS: dict[str, dict[str, Any]] = {
     "goalgan": dict(
-        args=["goalgan_coverage.py", "--suite", "umaze_sac_neg", "--methods", "goalgan", "--seeds", "0",
-              "--steps", "12000", "--eval-every", "1000", "--verbose", "1"],
-        eval_every=1000, steps=12000, job="umaze_sac_neg__PointMaze_UMaze-v3__goalgan__s0", metric="coverage",
-        exact_grid=False),
+        args=["run.py", "--suite", "umaze_sac_neg", "--methods", "goalgan", "--seeds", "0", "--steps", "12000",
+              "--eval-every", "1000", "--workers", "1"],
+        area="goalgan", eval_every=1000, steps=12000, job="umaze_sac_neg__PointMaze_UMaze-v3__goalgan__s0",
+        metric="coverage", exact_grid=False),
     "goalgail": dict(
-        args=["goalgail_fetch.py", "--modes", "goalgail", "--seeds", "0", "--steps", "6000", "--eval-every", "500",
-              "--n-eval", "10"],
-        eval_every=500, steps=6000, job="expert__FetchPickAndPlace-v4__goalgail__s0", metric="success_rate",
-        exact_grid=True),
+        args=["run.py", "--suite", "expert", "--methods", "goalgail", "--seeds", "0", "--steps", "6000",
+              "--eval-every", "500", "--workers", "1", "--overrides", '{"options": {"n_eval": 10}}'],
+        area="goalgail", eval_every=500, steps=6000, job="expert__FetchPickAndPlace-v4__goalgail__s0",
+        metric="success_rate", exact_grid=True),
 }
 
 
-def _staging(checkpoints: str, pid: int) -> bool:
-    """Whether process ``pid`` is writing a checkpoint (its staging folder exists) under ``checkpoints``; a killed
-    run's staging folder stays until the next save clears it, so only the live run's own counts."""
-    prefix = f".staging-{pid}-"
+def _staging(checkpoint: str, pgid: int) -> bool:
+    """Whether a live process of the runner's group ``pgid`` (the job's process, a grandchild of the runner) is
+    writing a checkpoint (its staging folder ``.staging-<pid>-...`` exists) in the job's folder ``checkpoint``; a
+    killed run's staging folder stays until the next save clears it, so only a live writer's counts."""
     try:
-        return any(name.startswith(prefix) for job in os.listdir(checkpoints)
-                   for name in os.listdir(os.path.join(checkpoints, job)))
+        names = os.listdir(checkpoint)
     except (FileNotFoundError, NotADirectoryError):
         return False
+    for name in names:
+        match = re.match(r"^\.staging-(\d+)-", name)
+        if match:
+            try:
+                if os.getpgid(int(match.group(1))) == pgid:
+                    return True
+            except ProcessLookupError:
+                pass
+    return False
+
+
+def _wait_unlocked(lock_path: str, timeout: float = 60.0) -> bool:
+    """Wait until no process holds the job's lock (all of the killed runner's processes are gone), so that the
+    next run does not find the job busy and skip it."""
+    deadline = time.time() + timeout
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.time() > deadline:
+                return False
+        finally:
+            os.close(fd)
+        time.sleep(0.05)
 
 
 def _start(cmd: list[str], log_path: str) -> subprocess.Popen:
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore")
+    # Unbuffered: the job's "resumed at" line reaches its log even when the job is killed right after it.
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore", PYTHONUNBUFFERED="1")
     log = open(log_path, "a")
     log.write(f"\n### {time.strftime('%H:%M:%S')} {shlex.join(cmd)}\n")
     log.flush()
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=HERE, start_new_session=True)
 
 
-def _resumed_at(log_path: str) -> int | None:
-    """The env steps the last run of the log resumed at (``None``: it started from scratch)."""
-    text = open(log_path).read().rsplit("\n### ", 1)[-1]
-    # goalgan_coverage: "[...] resumed at N learner env steps"; goalgail_fetch: "resume <job> at N env steps".
-    match = re.search(r"\bresumed? (?:\S+ )?at (\d+)", text)
+def _log_size(path: str) -> int:
+    return os.path.getsize(path) if os.path.exists(path) else 0
+
+
+def _resumed_at(job_log: str, offset: int) -> int | None:
+    """The learner steps the run whose job log starts at ``offset`` resumed at (``None``: it started from scratch,
+    or it was killed before it said): ``[method/env/seed N] resumed at N learner steps``."""
+    if not os.path.exists(job_log):
+        return None
+    with open(job_log, errors="replace") as f:
+        f.seek(offset)
+        match = re.search(r"\] resumed at (\d+) learner steps", f.read())
     return None if match is None else int(match.group(1))
 
 
@@ -89,8 +126,8 @@ def check_results(results: str, runner: dict[str, Any], committed_rows: list[lis
     ``committed_rows``: the rows of the newest complete checkpoint at each kill, which must all survive; the job's
     own count of checkpoint loads is appended to ``loads``."""
     problems = []
-    name, metric = runner["job"], runner["metric"]
-    csv_path, json_path = os.path.join(results, name + ".csv"), os.path.join(results, name + ".json")
+    name, metric, area = runner["job"], runner["metric"], os.path.join(results, runner["area"])
+    csv_path, json_path = os.path.join(area, name + ".csv"), os.path.join(area, name + ".json")
     if not os.path.exists(json_path):
         return [f"{json_path}: missing (the job did not finish)"]
     with open(csv_path) as f:
@@ -117,7 +154,7 @@ def check_results(results: str, runner: dict[str, Any], committed_rows: list[lis
     loads.append(int(summary.get("resumed_from_checkpoint", 0)))
     if summary["env_steps"] != steps[-1]:
         problems.append(f"JSON env steps {summary['env_steps']} != CSV last row {steps[-1]}")
-    ckpt_dir = os.path.join(results, "checkpoints", name)
+    ckpt_dir = os.path.join(area, "checkpoints", name)
     if os.path.isdir(ckpt_dir):  # goalgan keeps its last checkpoint; goalgail removes it at the end
         ckpt = TrainingCheckpoint(ckpt_dir)
         if not ckpt.exists():
@@ -132,15 +169,18 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
     rng = np.random.default_rng(seed)
     results = os.path.join(workdir, "results")
     os.makedirs(results, exist_ok=True)
-    checkpoints = os.path.join(results, "checkpoints")
-    cmd = [sys.executable, *runner["args"], "--results", results, "--checkpoints", checkpoints]
-    log_path = os.path.join(workdir, "log.txt")
+    checkpoints = os.path.join(results, runner["area"], "checkpoints")
+    job_dir = os.path.join(checkpoints, runner["job"])
+    job_log, lock = job_dir + ".log", job_dir + ".lock"  # (run.py's Job.paths)
+    cmd = [sys.executable, *runner["args"], "--results", results]
+    log_path = os.path.join(workdir, "log.txt")  # the runner's output; the job's own is job_log
     events: list[dict[str, Any]] = []
     failures: list[str] = []
     committed_rows: list[list[dict[str, Any]]] = []
     loads: list[int] = []
     start = time.time()
     while len(events) < kills:
+        offset = _log_size(job_log)
         proc = _start(cmd, log_path)
         if events:
             events[-1]["next_run_resumed_at"] = None  # filled in below, once the run has printed it
@@ -155,49 +195,55 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
         while proc.poll() is None:
             now = time.time() - started
             if during_write:
-                staging = _staging(checkpoints, proc.pid)
+                staging = _staging(job_dir, proc.pid)
                 if staging and not in_write:
                     writes_seen += 1
                 in_write = staging
                 if staging and writes_seen == target_write:
                     time.sleep(float(rng.uniform(0.0, 0.5)))
-                    killed_in_write = _staging(checkpoints, proc.pid)
+                    killed_in_write = _staging(job_dir, proc.pid)
                     break
                 if now > 10 * max_delay:  # no write seen for long: kill anyway
                     break
             elif now > delay:
-                killed_in_write = _staging(checkpoints, proc.pid)
+                killed_in_write = _staging(job_dir, proc.pid)
                 break
             time.sleep(0.005)
         if proc.poll() is not None:  # it ended by itself: a crash (unresumable) or the job finished
             if proc.returncode != 0:
-                failures.append(f"run after kill {len(events)} exited with {proc.returncode} (see {log_path})")
+                failures.append(f"run after kill {len(events)} exited with {proc.returncode} (see {log_path} and "
+                                f"{job_log})")
                 break
             print(f"job finished after {len(events)} kills; starting it over to place the remaining kills")
             shutil.rmtree(results)
             os.makedirs(results)
+            offset = 0
             committed_rows.clear()  # the earlier job's checkpoints are gone with it
             continue
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-        ckpt = TrainingCheckpoint(os.path.join(checkpoints, runner["job"]))
+        if not _wait_unlocked(lock):
+            failures.append(f"the job's lock is still held 60 s after kill {len(events) + 1}")
+            break
+        ckpt = TrainingCheckpoint(job_dir)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a snapshot torn by this kill: exactly what the rerun must survive
             meta = ckpt.read_meta() if ckpt.exists() else {}
         rows = meta.get("rows") or [dict(env_steps=s, **{runner["metric"]: v}) for s, v in meta.get("history", [])]
         committed_rows.append(rows)
         if events:
-            events[-1]["next_run_resumed_at"] = _resumed_at(log_path)
+            events[-1]["next_run_resumed_at"] = _resumed_at(job_log, offset)
         events.append(dict(kill=len(events) + 1, seconds_after_start=round(time.time() - started, 2),
                            aimed_at_write=during_write, during_checkpoint_write=killed_in_write))
         print(f"kill {len(events)}: {events[-1]}", flush=True)
     if not failures:
+        offset = _log_size(job_log)
         proc = _start(cmd, log_path)
         proc.wait()
         if events:
-            events[-1]["next_run_resumed_at"] = _resumed_at(log_path)
+            events[-1]["next_run_resumed_at"] = _resumed_at(job_log, offset)
         if proc.returncode != 0:
-            failures.append(f"final run exited with {proc.returncode} (see {log_path})")
+            failures.append(f"final run exited with {proc.returncode} (see {log_path} and {job_log})")
         else:
             failures += check_results(results, runner, committed_rows, loads)
     return dict(
@@ -206,7 +252,8 @@ def run(runner_name: str, kills: int, seed: int, workdir: str, min_delay: float,
         resumed_runs=sum(e.get("next_run_resumed_at") is not None for e in events),
         checkpoint_loads_in_job=loads[0] if loads else None,
         failures=failures, corrupt_or_unresumable=len(failures), events=events, seed=seed,
-        seconds=round(time.time() - start, 1), job_command=shlex.join(["python", *runner["args"]]),
+        seconds=round(time.time() - start, 1), job_command=shlex.join(["python", "benchmarks/" + runner["args"][0],
+                                                                       *runner["args"][1:]]),
         command="python " + shlex.join(["benchmarks/kill_test.py", *sys.argv[1:]]))
 
 
@@ -218,12 +265,13 @@ def main() -> None:
     parser.add_argument("--min-delay", type=float, default=8.0, help="shortest random delay before a kill (s)")
     parser.add_argument("--max-delay", type=float, default=40.0, help="longest random delay before a kill (s)")
     parser.add_argument("--workdir", default=None, help="scratch folder (default: a fresh temporary one)")
-    parser.add_argument("--results", default=RESULTS)
+    parser.add_argument("--out", "--results", dest="out", default=RESULTS,
+                        help="folder of the record kill_<runner>_s<seed>.json (default benchmarks/results/robustness)")
     args = parser.parse_args()
     workdir = args.workdir or tempfile.mkdtemp(prefix=f"kill_{args.runner}_")
     record = run(args.runner, args.kills, args.seed, workdir, args.min_delay, args.max_delay)
     record["workdir"] = workdir
-    out = os.path.join(args.results, f"kill_{args.runner}_s{args.seed}.json")
+    out = os.path.join(args.out, f"kill_{args.runner}_s{args.seed}.json")
     atomic_write_json(out, record, indent=2)
     print(json.dumps({k: v for k, v in record.items() if k != "events"}, indent=2))
     print(f"wrote {out}")

@@ -11,8 +11,8 @@ reported, naming the file and what is wrong, and the previous one is tried.
 Results files (CSV, JSON) that a job rewrites are written the same way
 (:func:`sb3_goalgan.common.io.atomic_write_text`): a reader sees the old file or the new one.
 
-Used by the benchmark runners (``benchmarks/goalgail_fetch.py``, ``benchmarks/goalgan_coverage.py`` through
-:func:`sb3_goalgan.goalgan.experiment.run_curriculum`), whose 200k-1M env-step jobs outlast one session.
+Used by the experiment loop (:func:`sb3_goalgan.experiments.loop.run_resumable`) that every benchmark job runs,
+whose 200k-1M env-step jobs outlast one session.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import os
 
 import torch as th
 
-from sb3_goalgan.goalgan.experiment import run_curriculum
+from sb3_goalgan.experiments.curriculum import run_curriculum
 
 
 def main(argv: list[str] | None = None) -> None:

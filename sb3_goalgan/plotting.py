@@ -1,8 +1,12 @@
 """Figures for Goal GAN experiments (Florensa et al., ICML 2018): goal-space maps (Fig. 2-style) and learning curves.
 
 Figures are built on :class:`matplotlib.figure.Figure` with an Agg canvas rather than through ``pyplot``, so the
-module never changes the global backend and works headless (training jobs, CI). Both functions return the
+module never changes the global backend and works headless (training jobs, CI). The plotting functions return the
 :class:`~matplotlib.figure.Figure` (save it with ``fig.savefig``; no ``plt.close`` needed, pyplot never holds it).
+
+:class:`GoalSpacePlotCallback` draws the curriculum's goal space during training, one picture per outer iteration
+of a :class:`~sb3_goalgan.goalgan.callback.GoalGANCallback`, through that callback's iteration listeners: the
+curriculum does not import this module.
 """
 
 from __future__ import annotations
@@ -19,11 +23,14 @@ from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
 
+from sb3_goalgan.common.results import read_rows
 from sb3_goalgan.common.stats import bootstrap_ci
+from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD
 from sb3_goalgan.goals.base import GoalAdapter
-from sb3_goalgan.goals.coverage import CoverageResult, read_results
+from sb3_goalgan.goals.coverage import CoverageResult
 
 #: Goal labels of Goal GAN's GOID criterion (Sec. 4.1), same integers as :mod:`sb3_goalgan.goalgan.labels`:
 #: 0 too hard (success < R_min), 1 GOID, 2 too easy (success > R_max).
@@ -153,13 +160,128 @@ def plot_goal_space(
     return ax.figure
 
 
+def plot_curriculum_iteration(
+    curriculum: GoalGANCallback,
+    goid_fraction: float,
+    out: str | os.PathLike[str] | None = None,
+) -> Figure:
+    """The goal-space picture of a curriculum's last outer iteration: walls / feasible region and the goals just
+    labelled, coloured too easy / GOID / too hard (the paper's Fig. 2 without the coverage map).
+
+    Meant to be called from an iteration listener (:meth:`GoalGANCallback.add_iteration_listener`), whose
+    arguments it takes.
+
+    :param curriculum: the curriculum after an outer iteration (its adapter, last labelled goals and labels)
+    :param goid_fraction: the iteration's GOID share, shown in the title
+    :param out: save the figure there
+    :return: the figure
+    """
+    return plot_goal_space(
+        curriculum.adapter,
+        goals=curriculum.last_labelled_goals,
+        labels=curriculum.last_labels,
+        title=f"{curriculum.method}: iteration {curriculum.iteration}, {curriculum.total_env_steps} env steps, "
+        f"GOID {goid_fraction:.2f}",
+        out=out,
+    )
+
+
+def _find_curricula(callback: BaseCallback | None, found: list[GoalGANCallback]) -> list[GoalGANCallback]:
+    """Every :class:`GoalGANCallback` in a callback tree (lists and event callbacks' children), each once."""
+    if isinstance(callback, GoalGANCallback):
+        if all(callback is not c for c in found):
+            found.append(callback)
+    elif isinstance(callback, CallbackList):
+        for child in callback.callbacks:
+            _find_curricula(child, found)
+    if isinstance(callback, EventCallback):
+        _find_curricula(callback.callback, found)
+        # EvalCallback keeps a second child of its own
+        _find_curricula(getattr(callback, "callback_on_new_best", None), found)
+    return found
+
+
+class GoalSpacePlotCallback(BaseCallback):
+    """One goal-space picture per outer iteration of a Goal GAN curriculum, ``<plot_dir>/goals_<iteration>.png``
+    (``goals_0001.png`` after the first iteration; :func:`plot_curriculum_iteration`).
+
+    Give it to ``learn`` beside the curriculum, ``model.learn(..., callback=[curriculum, GoalSpacePlotCallback(
+    "pictures")])``: at the start of training it finds the :class:`GoalGANCallback` among the callbacks of the
+    same ``learn`` call (in any order, also inside nested lists) unless one is given, and registers an iteration
+    listener with it (:meth:`GoalGANCallback.add_iteration_listener`), removed again at the end of training, so
+    that pictures are drawn only while this callback takes part in training.
+
+    :param plot_dir: folder of the pictures (created when the first one is written)
+    :param curriculum: the curriculum to draw; None: the one given to the same ``learn`` call (there must be
+        exactly one)
+    :param dpi: resolution of the saved pictures
+    :param verbose: 1 prints the path of each picture
+    """
+
+    def __init__(
+        self,
+        plot_dir: str | os.PathLike[str],
+        curriculum: GoalGANCallback | None = None,
+        dpi: int = 120,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if curriculum is not None and not isinstance(curriculum, GoalGANCallback):
+            raise TypeError(f"GoalSpacePlotCallback: curriculum must be a GoalGANCallback, got {curriculum!r}")
+        self.plot_dir = os.fspath(plot_dir)
+        self.dpi = dpi
+        self._given_curriculum = curriculum
+        self.curriculum: GoalGANCallback | None = curriculum
+        #: The pictures written so far, in order.
+        self.paths: list[str] = []
+
+    def _find_curriculum(self) -> GoalGANCallback:
+        if self._given_curriculum is not None:
+            return self._given_curriculum
+        # SB3's learn() hands its locals to on_training_start; "callback" is the root of this learn call's callbacks.
+        root = self.locals.get("callback") if isinstance(self.locals, dict) else None
+        found = _find_curricula(root if isinstance(root, BaseCallback) else None, [])
+        if len(found) != 1:
+            what = "no GoalGANCallback" if not found else f"{len(found)} GoalGANCallbacks"
+            raise ValueError(
+                f"GoalSpacePlotCallback found {what} among the callbacks of this learn() call: pass it in the same "
+                "callback list (model.learn(..., callback=[curriculum, plot_callback])) or give it as "
+                "GoalSpacePlotCallback(plot_dir, curriculum=...)"
+            )
+        return found[0]
+
+    def _on_training_start(self) -> None:
+        curriculum = self._find_curriculum()
+        if self.curriculum is not None and self.curriculum is not curriculum:
+            self.curriculum.remove_iteration_listener(self.plot_iteration)
+        self.curriculum = curriculum
+        curriculum.add_iteration_listener(self.plot_iteration)
+
+    def _on_training_end(self) -> None:
+        if self.curriculum is not None:
+            self.curriculum.remove_iteration_listener(self.plot_iteration)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def plot_iteration(self, curriculum: GoalGANCallback, goid_fraction: float) -> None:
+        """The iteration listener: write the picture of ``curriculum``'s last outer iteration."""
+        os.makedirs(self.plot_dir, exist_ok=True)
+        path = os.path.join(self.plot_dir, f"goals_{curriculum.iteration:04d}.png")
+        figure = plot_curriculum_iteration(curriculum, goid_fraction)
+        figure.savefig(path, dpi=self.dpi)
+        self.paths.append(path)
+        if self.verbose >= 1:
+            print(f"[GoalSpacePlotCallback] {path}")
+
+
 def _load_rows(sources: Any) -> list[dict[str, Any]]:
     if isinstance(sources, (str, os.PathLike)):
-        return read_results(sources)
+        return read_rows(sources)
     sources = list(sources)
     if sources and isinstance(sources[0], Mapping):
         return [dict(row) for row in sources]
-    return read_results(sources)
+    return read_rows(sources)
 
 
 def _mean_band(curves: list[tuple[np.ndarray, np.ndarray]], band: str) -> tuple[np.ndarray, ...]:
@@ -279,4 +401,12 @@ def plot_curves(
     return ax.figure
 
 
-__all__ = ["plot_goal_space", "plot_curves", "new_axes", "LABEL_NAMES", "LABEL_COLORS"]
+__all__ = [
+    "GoalSpacePlotCallback",
+    "plot_goal_space",
+    "plot_curriculum_iteration",
+    "plot_curves",
+    "new_axes",
+    "LABEL_NAMES",
+    "LABEL_COLORS",
+]

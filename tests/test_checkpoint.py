@@ -19,7 +19,7 @@ from stable_baselines3 import SAC, HerReplayBuffer
 import sb3_goalgan.envs  # noqa: F401
 from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint
 from sb3_goalgan.common.io import atomic_write_text
-from sb3_goalgan.goalgan.experiment import make_curriculum_env
+from sb3_goalgan.experiments.curriculum import make_curriculum_env
 
 PM2 = "sb3_goalgan/PointMass2D-v0"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -125,7 +125,7 @@ CHILD = textwrap.dedent("""
     import json, os, signal, sys
     import sb3_goalgan.checkpoint as ckpt_module
     from sb3_goalgan.goalgan.callback import GoalGANCallback
-    from sb3_goalgan.goalgan.experiment import run_curriculum
+    from sb3_goalgan.experiments.curriculum import run_curriculum
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -178,15 +178,15 @@ CHILD = textwrap.dedent("""
         ckpt_module.os.rename, ckpt_module.TrainingCheckpoint._collect_garbage = rename, gc
         ckpt_module.fsync_dir = fsync_dir
     elif stage == "csv":
-        import sb3_goalgan.goalgan.experiment as experiment
-        real_write = experiment.atomic_write_text
+        import sb3_goalgan.common.results as results
+        real_write = results.atomic_write_text
         def partial_csv(path, text):
             if saves["n"] == kill["at"] - 1 and path.endswith(".csv") and text.count("\\n") == kill["at"] + 2:
                 with open(path + ".partial", "w") as f:
                     f.write(text[: len(text) // 2])
                 die()
             return real_write(path, text)
-        experiment.atomic_write_text = partial_csv
+        results.atomic_write_text = partial_csv
     run = run_curriculum(
         "sb3_goalgan/PointMass2D-v0", method="goalgan", learner="sac_her", seed=0, total_env_steps=1_500,
         eval_every=500, n_eval_rollouts=1,

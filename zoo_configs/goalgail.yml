@@ -40,17 +40,24 @@ FetchReach-v4: &fetch
   anneal_every: 1000
   policy_kwargs: "dict(net_arch=[256, 256, 256])"
 
-FetchPush-v4:
+FetchPush-v4: &fetch_long
   <<: *fetch
   n_timesteps: !!float 1e6
+  # The settings of the benchmarks (benchmarks/results/goalgail/): observations normalised as the original's
+  # normaliser does (clip 5, rewards left sparse), and the original's 0.4 gradient steps per env step (per
+  # epoch of 10 cycles: 2 episodes x 50 steps, then 40 gradient steps). With --n-envs N the runner divides
+  # train_freq by N (a "step" of SB3's train_freq is one step of every env).
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'clip_obs': 5.0}"
+  train_freq: [100, 'step']
+  gradient_steps: 40
+  learning_starts: 100
   replay_buffer_kwargs:
     demonstrations: logs/demos/FetchPush-v4.npz
     n_sampled_goal: 4
     goal_selection_strategy: future
 
 FetchPickAndPlace-v4:
-  <<: *fetch
-  n_timesteps: !!float 1e6
+  <<: *fetch_long
   replay_buffer_kwargs:
     demonstrations: logs/demos/FetchPickAndPlace-v4.npz
     n_sampled_goal: 4

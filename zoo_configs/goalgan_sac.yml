@@ -3,10 +3,10 @@
 #
 #   python -m sb3_goalgan.zoo train --algo sac --env PointMaze_UMaze-v3 -conf zoo_configs/goalgan_sac.yml
 #
-# Settings: the umaze_sac_neg suite of benchmarks/goalgan_coverage.py, but with labels from the training episodes
-# only (the suite tops them up with one rollout per goal). reward_type negative_sparse (-1 / 0): why HER needs it
-# with episodes that end on success is in GoalCurriculumWrapper's docstring; with the mazes' 0 / 1 reward U-maze
-# coverage stalled at 0.7-0.83 (benchmarks/results/goalgan/README.md).
+# Settings: the umaze_sac_neg suite of benchmarks/suites.py reads the maze entry and tops the labels up with one
+# rollout per goal (label_source both, n_rollouts 1: a -params override in its JSON's zoo command).
+# reward_type negative_sparse (-1 / 0): why HER needs it with episodes that end on success is in
+# GoalCurriculumWrapper's docstring; the 0 / 1 reward's results are in benchmarks/results/goalgan/README.md.
 
 sb3_goalgan/PointMass2D-v0: &pointmass
   n_timesteps: !!float 1e5
@@ -71,6 +71,7 @@ PointMaze_UMaze-v3: &maze
         init_gan_iterations: 300
         init_episodes: 5
         gan_kwargs: {c: 1.0}
+        goal_noise_std: 0.15
         adapter_kwargs: *maze_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 10000

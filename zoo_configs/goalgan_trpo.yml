@@ -12,9 +12,10 @@
 # steps + the curriculum's labelling rollouts) and logs eval/coverage. rl-zoo3's own EvalCallback (--eval-freq)
 # still writes evaluations.npz (the env's own goal distribution) for rl_zoo3.plots.all_plots.
 #
-# Settings: those of benchmarks/goalgan_coverage.py (GAN c = 1, measured there). Mazes: continuing_task False
-# and a 300-step horizon, start in the first free cell (the U-maze's end), in the wrapper, the callback's label
-# env and the coverage env alike (YAML anchors keep the three adapter_kwargs equal).
+# Settings: these entries are the benchmarks' (benchmarks/suites.py reads them; GAN c = 1, see
+# benchmarks/results/goalgan/README.md). Mazes: continuing_task False and a 300-step horizon, start in the
+# first free cell (the U-maze's end), in the wrapper, the callback's label env and the coverage env alike (YAML
+# anchors keep the three adapter_kwargs equal).
 
 sb3_goalgan/PointMass2D-v0: &pointmass
   n_timesteps: !!float 1e6
@@ -38,6 +39,9 @@ sb3_goalgan/PointMass2D-v0: &pointmass
         init_gan_iterations: 500
         init_episodes: 20
         gan_kwargs: {c: 1.0}
+        # 0.1 of the goal box's half-width (0.5 absolute), the original point_nd setting: the noise puts goals
+        # past the policy's frontier (benchmarks/results/goalgan/README.md, "Why these settings").
+        goal_noise_std: 0.1
         adapter_kwargs: *pointmass_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 100000
@@ -76,6 +80,8 @@ PointMaze_UMaze-v3: &maze
         init_gan_iterations: 500
         init_episodes: 10
         gan_kwargs: {c: 1.0}
+        # 0.15 of the half-width: a quarter of a maze cell, as the original maze runs.
+        goal_noise_std: 0.15
         adapter_kwargs: *maze_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 100000

@@ -67,6 +67,7 @@ from sb3_goalgan.goalgail.discriminator import (
     discriminator_loss,
     gail_reward,
 )
+from sb3_goalgan.goals.base import check_goal_observation_space
 
 SelfGoalGAIL = TypeVar("SelfGoalGAIL", bound="GoalGAILMixin")
 
@@ -102,15 +103,11 @@ class GoalGAILMixin(OffPolicyAlgorithm):
     (``exponential``), ``gail_weight * max(0, 1 - k / gail_weight_anneal_epochs)`` (``linear``),
     ``gail_weight`` (``constant``), or ``schedule(k)`` for a callable.
 
-    ``"add"`` is the default because it is the one that learned in a small budget. FetchReach-v4, 10 scripted
-    demos, 2500 env steps, 2 seeds, deterministic success over 20 episodes, DDPG (``benchmarks/goalgail_tuning.py``,
-    ``benchmarks/results/goalgail/tuning_fetchreach.md``): ``add`` + VecNormalize 1.00 / 1.00, ``mix`` +
-    VecNormalize 0.35 / 0.35, without VecNormalize ``add`` 0.00 / 0.20 and ``mix`` 0.00 / 0.00 (HER alone with
-    VecNormalize: 1.00 / 1.00; FetchReach needs no demos: the check shows ``mix`` slowing learning down, not
-    ``add`` speeding it up). With ``mix`` and delta_0 = 1 the sparse env reward is switched off at first
-    (weight 1 - delta), so the agent learns only from f(D) until delta has decayed. Normalise the observations
-    (``VecNormalize(norm_obs=True, norm_reward=False)``, the counterpart of the original's normaliser): without
-    it neither combination learned.
+    ``"add"`` is the default: it keeps the sparse env reward at full weight from the start, whereas with ``mix``
+    and delta_0 = 1 the env reward is switched off at first (weight 1 - delta), so the agent learns only from
+    f(D) until delta has decayed. Normalise the observations (``VecNormalize(norm_obs=True, norm_reward=False)``,
+    the counterpart of the original's normaliser). Measured (both choices):
+    ``benchmarks/results/goalgail/README.md``, section 5.
 
     The discriminator is trained ``n_disc_updates`` times every ``disc_train_freq`` gradient steps, on fresh
     balanced batches (``disc_batch_size`` agent and as many expert transitions, both relabelled like the
@@ -323,7 +320,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
     def _check_setup(self) -> None:
         """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
         self._check_arguments()
-        _check_goal_observation_space(self.observation_space)
+        check_goal_observation_space(self.observation_space, "GoalGAIL")
         if self.mode == "her":
             if self.demonstrations is not None:
                 warnings.warn("mode='her' uses no demonstrations: the given demonstrations are ignored", stacklevel=3)
@@ -824,23 +821,13 @@ def _check_number(
         raise ValueError(f"{name} must be finite and {allowed}, got {value if is_real else repr(value)}")
 
 
-def _check_goal_observation_space(observation_space: spaces.Space) -> None:
-    if not isinstance(observation_space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(
-        observation_space.spaces
-    ):
-        raise ValueError(
-            "GoalGAIL needs a goal env: a Dict observation space with 'observation', 'achieved_goal' and "
-            f"'desired_goal', got {observation_space}"
-        )
-
-
 def _check_goal_env(env: VecEnv) -> None:
     """Raise ValueError unless ``env`` is a goal env: Dict observations and a ``compute_reward`` method.
 
     HER and the demonstrations' relabelling recompute rewards with ``compute_reward``; without it the first
     gradient step (after ``learning_starts``) failed instead of the construction.
     """
-    _check_goal_observation_space(env.observation_space)
+    check_goal_observation_space(env.observation_space, "GoalGAIL")
     if not env.has_attr("compute_reward"):
         try:
             spec = env.get_attr("spec", indices=[0])[0]

@@ -11,6 +11,10 @@ Every outer iteration (``steps_per_iteration`` env steps of the learner):
 4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds) and 1/3 from the
    buffer, and push it to every env copy with ``env_method("set_goals", ...)``.
 
+Observers (a goal-space picture per iteration, extra logs) subscribe with
+:meth:`GoalGANCallback.add_iteration_listener`; the callback itself draws nothing
+(:class:`sb3_goalgan.plotting.GoalSpacePlotCallback` is the picture, as a callback of its own).
+
 Opt-in additions: when the GOID share stays low (``stall_patience``), the next set is rejection-sampled on the
 success model from widely perturbed GAN / buffer goals, so that the curriculum keeps moving toward unsolved goals;
 ``replay_old_fraction`` keeps a share of old, mastered goals in every set against forgetting.
@@ -31,9 +35,9 @@ registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run
 
 from __future__ import annotations
 
-import os
 import time
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -61,6 +65,10 @@ from sb3_goalgan.goals.coverage import evaluate_coverage
 METHODS = registered_methods()
 LABEL_SOURCES = ("rollouts", "episodes", "both", "predictor")
 GOAL_NOISE_SCALES = ("bounds", "spread")
+
+#: An outer-iteration listener: called as ``listener(callback, goid_fraction)`` (see
+#: :meth:`GoalGANCallback.add_iteration_listener`).
+IterationListener = Callable[["GoalGANCallback", float], None]
 
 
 class GoalGANCallback(BaseCallback):
@@ -134,8 +142,6 @@ class GoalGANCallback(BaseCallback):
         or too easy (de-duplicated by ``coll_eps``), as the original rllab-curriculum code replays old goals: the
         policy keeps practising what it has mastered, so coverage does not fall after its peak. 0 (default): off
     :param seed: seeds the GAN, the buffer and the goal sampling
-    :param plot_dir: if set, one goal-space picture per outer iteration is written there (walls / feasible region
-        and the labelled goals coloured too easy / GOID / too hard, the paper's Fig. 2 without the coverage map)
     :param verbose: 1 prints one line per outer iteration
     """
 
@@ -172,7 +178,6 @@ class GoalGANCallback(BaseCallback):
         gan_kwargs: dict[str, Any] | None = None,
         adapter_kwargs: dict[str, Any] | None = None,
         seed: int | None = None,
-        plot_dir: str | None = None,
         verbose: int = 0,
     ):
         super().__init__(verbose)
@@ -221,7 +226,6 @@ class GoalGANCallback(BaseCallback):
         self.gan_kwargs = gan_kwargs or {}
         self.adapter_kwargs = adapter_kwargs or {}
         self.seed = seed
-        self.plot_dir = plot_dir
         self._label_env_arg = label_env
 
         self.rng = np.random.default_rng(seed)
@@ -251,6 +255,42 @@ class GoalGANCallback(BaseCallback):
         #: Non-finite goals (a diverged GAN's NaN) replaced before reaching the envs, over the whole run.
         self.n_nonfinite_goals = 0
         self._warned: set[str] = set()  # which of the once-per-run warnings were given
+        # Observers of the outer iterations (add_iteration_listener); not part of state_dict().
+        self._iteration_listeners: list[IterationListener] = []
+
+    # -- observers --------------------------------------------------------------------------------------------
+    def add_iteration_listener(self, listener: IterationListener) -> IterationListener:
+        """Call ``listener(self, goid_fraction)`` after every outer iteration.
+
+        It is called once the iteration's goals are labelled and the next set is pushed, before the iteration's
+        values are logged: :attr:`iteration` is already the new count, :attr:`last_labelled_goals` /
+        :attr:`last_labels` are the goals just labelled (and their too hard / GOID / too easy labels),
+        :attr:`goals` the set just pushed and ``goid_fraction`` the GOID share of the labelled goals. This is how
+        pictures and other observers attach without the curriculum knowing about them (e.g.
+        :class:`sb3_goalgan.plotting.GoalSpacePlotCallback`). A listener should only read: what it changes in the
+        callback changes the curriculum.
+
+        Listeners are not part of :meth:`state_dict` (a loaded curriculum has the listeners of the callback it is
+        loaded into). Adding one twice registers it once.
+
+        :param listener: called as ``listener(callback, goid_fraction)``
+        :return: ``listener`` (so that the method can be used as a decorator)
+        """
+        if not callable(listener):
+            raise TypeError(f"add_iteration_listener: {listener!r} is not callable")
+        if listener not in self._iteration_listeners:
+            self._iteration_listeners.append(listener)
+        return listener
+
+    def remove_iteration_listener(self, listener: IterationListener) -> None:
+        """Stop calling ``listener`` (nothing happens if it was not registered)."""
+        if listener in self._iteration_listeners:
+            self._iteration_listeners.remove(listener)
+
+    @property
+    def iteration_listeners(self) -> tuple[IterationListener, ...]:
+        """The registered outer-iteration listeners, in calling order."""
+        return tuple(self._iteration_listeners)
 
     # -- set-up -----------------------------------------------------------------------------------------------
     def _make_label_env(self) -> GoalCurriculumWrapper:
@@ -344,8 +384,8 @@ class GoalGANCallback(BaseCallback):
         self._push_goals()
         self.iteration += 1
         self.curriculum_seconds += time.perf_counter() - start
-        if self.plot_dir is not None:
-            self._plot_iteration(goid_fraction)
+        for listener in list(self._iteration_listeners):
+            listener(self, goid_fraction)
 
         self.logger.record("curriculum/iteration", self.iteration)
         self.logger.record("curriculum/goid_fraction", goid_fraction)
@@ -377,20 +417,6 @@ class GoalGANCallback(BaseCallback):
                 f"[GoalGAN] it {self.iteration} steps {self.total_env_steps} goid {goid_fraction:.2f} "
                 f"easy {too_easy:.2f} hard {too_hard:.2f} buffer {len(self.buffer)} d_loss {losses['d_loss']:.3f}"
             )
-
-    def _plot_iteration(self, goid_fraction: float) -> None:
-        from sb3_goalgan.plotting import plot_goal_space
-
-        assert self.plot_dir is not None
-        os.makedirs(self.plot_dir, exist_ok=True)
-        plot_goal_space(
-            self.adapter,
-            goals=self.last_labelled_goals,
-            labels=self.last_labels,
-            title=f"{self.method}: iteration {self.iteration}, {self.total_env_steps} env steps, "
-            f"GOID {goid_fraction:.2f}",
-            out=os.path.join(self.plot_dir, f"goals_{self.iteration:04d}.png"),
-        )
 
     @property
     def total_env_steps(self) -> int:

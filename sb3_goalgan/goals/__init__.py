@@ -12,9 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-from gymnasium import spaces
 
-from sb3_goalgan.goals.base import GoalAdapter, rewrap_observation, unwrapped_chain
+from sb3_goalgan.goals.base import GoalAdapter, check_goal_observation_space, rewrap_observation, unwrapped_chain
 from sb3_goalgan.goals.coverage import CoverageEvalCallback, CoverageResult, evaluate_coverage
 from sb3_goalgan.goals.fetch import FetchAdapter
 from sb3_goalgan.goals.maze import MAZE_DISTANCE_THRESHOLD, MazeAdapter
@@ -53,12 +52,7 @@ def make_adapter(env: gym.Env, **kwargs: Any) -> GoalAdapter:
         family whose goal can be set
     """
     name = env_name(env)
-    obs_space = env.observation_space
-    if not isinstance(obs_space, spaces.Dict) or "desired_goal" not in obs_space.spaces:
-        raise ValueError(
-            f"make_adapter: {name} is not goal-conditioned: it needs a Dict observation space with a "
-            f"'desired_goal' key, got {obs_space}"
-        )
+    check_goal_observation_space(env.observation_space, "make_adapter", ("desired_goal",), name)
     unwrapped = env.unwrapped
 
     from sb3_goalgan.envs.point_mass import PointMassEnv

@@ -14,6 +14,26 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+#: The keys of a goal env's Dict observation (Gymnasium-Robotics' GoalEnv convention).
+GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
+
+
+def check_goal_observation_space(space: Any, owner: str, required: tuple[str, ...] = GOAL_KEYS,
+                                 name: str = "the env") -> None:
+    """Raise ValueError, naming ``owner`` and the env, unless ``space`` is a Dict space with the ``required`` keys.
+
+    :param space: an observation space
+    :param owner: who needs it (the start of the message)
+    :param required: the keys it must have
+    :param name: the env, for the message
+    """
+    from gymnasium import spaces
+
+    if not isinstance(space, spaces.Dict) or not set(required) <= set(space.spaces):
+        keys = ", ".join(repr(k) for k in required)
+        raise ValueError(f"{owner}: {name} is not goal-conditioned: it needs a Dict observation space with {keys}, "
+                         f"got {space}")
+
 
 def _prefix(owner: str | None) -> str:
     return f"{owner}: " if owner else ""

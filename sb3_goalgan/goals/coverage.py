@@ -10,8 +10,6 @@ often. ``env_steps`` counts the steps actually simulated.
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 import weakref
 from collections.abc import Sequence
@@ -23,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_goalgan.common.io import atomic_write_text
+from sb3_goalgan.common.results import append_row
 from sb3_goalgan.envs.point_mass import PointMassEnv
 from sb3_goalgan.goals.base import GoalAdapter, check_goals, make_registered_env, unwrapped_chain
 
@@ -31,7 +29,6 @@ from sb3_goalgan.goals.base import GoalAdapter, check_goals, make_registered_env
 PolicyLike = Any
 
 #: Columns of the project's shared results CSV.
-RESULTS_COLUMNS = ("method", "env", "seed", "env_steps", "coverage")
 
 
 @dataclass
@@ -420,60 +417,11 @@ class CoverageEvalCallback(BaseCallback):
         self.history.append((self.num_timesteps, result.coverage))
         self.logger.record("eval/coverage", result.coverage)
         if self.log_path is not None:
-            append_result_row(
-                self.log_path, self.method, self.env_id or "", self.seed, self.num_timesteps, result.coverage
-            )
+            append_row(self.log_path, {"method": self.method, "env": self.env_id or "", "seed": self.seed,
+                                       "env_steps": self.num_timesteps, "coverage": result.coverage}, "coverage")
         if self.verbose >= 1:
             print(f"Coverage at {self.num_timesteps} steps: {result.coverage:.3f} ({len(result.goals)} goals)")
         return result
-
-
-def append_result_row(
-    path: str | os.PathLike[str], method: str, env: str, seed: int | None, env_steps: int, coverage: float
-) -> None:
-    """Add one ``method,env,seed,env_steps,coverage`` row, writing the header if the file is new or empty.
-
-    The file is rewritten whole and atomically (:func:`~sb3_goalgan.common.io.atomic_write_text`) rather than
-    appended to: a kill in the middle of a write leaves the previous rows, never a torn last line.
-    """
-    path = os.fspath(path)
-    old = ""
-    if os.path.exists(path):
-        with open(path, newline="") as f:
-            old = f.read()
-    text = io.StringIO()
-    writer = csv.writer(text)
-    if not old:
-        writer.writerow(RESULTS_COLUMNS)
-    writer.writerow([method, env, "" if seed is None else seed, int(env_steps), f"{coverage:.6f}"])
-    atomic_write_text(path, old + text.getvalue())
-
-
-def read_results(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
-    """Rows of one or more results CSVs as dicts (``env_steps`` int, ``coverage`` and other numbers float)."""
-    if isinstance(paths, (str, os.PathLike)):
-        paths = [paths]
-    rows: list[dict[str, Any]] = []
-    for path in paths:
-        with open(path, newline="") as f:
-            for row in csv.DictReader(f):
-                rows.append(_parse_row(row))
-    return rows
-
-
-def _parse_row(row: dict[str, str]) -> dict[str, Any]:
-    parsed: dict[str, Any] = {}
-    for key, value in row.items():
-        if key in ("method", "env", "seed"):
-            parsed[key] = value
-        elif key == "env_steps":
-            parsed[key] = int(float(value))
-        else:
-            try:
-                parsed[key] = float(value)
-            except (TypeError, ValueError):
-                parsed[key] = value
-    return parsed
 
 
 __all__ = [
@@ -483,7 +431,4 @@ __all__ = [
     "check_coverage_grid",
     "predict_actions",
     "episode_horizon",
-    "append_result_row",
-    "read_results",
-    "RESULTS_COLUMNS",
 ]

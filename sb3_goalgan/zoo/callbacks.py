@@ -78,7 +78,9 @@ class GoalGANCallback(_GoalGANCallback):
     ``label_source``, ``n_rollouts``, ``gan_kwargs``, ``adapter_kwargs``, ...). ``plot_dir``: None (default) for
     ``<run folder>/goal_space`` (no files during ``-optimize``, where trials share no run folder), a relative path
     for a folder inside the run folder, ``False`` for no pictures at all. Each picture is also logged as the image
-    ``curriculum/goal_space`` (tensorboard).
+    ``curriculum/goal_space`` (tensorboard). The pictures are drawn by an iteration listener
+    (:meth:`~sb3_goalgan.goalgan.GoalGANCallback.add_iteration_listener`, :meth:`plot_iteration`) that draws
+    nothing while ``plot_dir`` is None.
 
     The state (GAN, optimisers, goal buffer, RNG, iteration clock) is saved beside every model the launcher saves
     (:meth:`save_beside`) and restored from beside the model of ``-i`` (:meth:`load_beside`).
@@ -98,7 +100,10 @@ class GoalGANCallback(_GoalGANCallback):
             plot_dir = os.path.join(folder, plot_dir)
         elif folder is None and context.experiment is not None and not os.path.isabs(plot_dir):
             plot_dir = None  # -optimize: every trial would write over the same relative folder
-        super().__init__(plot_dir=plot_dir, **kwargs)
+        super().__init__(**kwargs)
+        #: Folder of the goal-space pictures (None: no pictures, nor their tensorboard image).
+        self.plot_dir: str | None = plot_dir
+        self.add_iteration_listener(self._on_outer_iteration)
         self._seed_from_run = kwargs.get("seed") is None
         self._final_state: dict[str, Any] | None = None
         context.curriculum = self
@@ -107,17 +112,17 @@ class GoalGANCallback(_GoalGANCallback):
         self._final_state = None
         super()._on_training_start()
 
-    def _plot_iteration(self, goid_fraction: float) -> None:
-        from sb3_goalgan.plotting import plot_goal_space
+    def _on_outer_iteration(self, curriculum: _GoalGANCallback, goid_fraction: float) -> None:
+        if self.plot_dir is not None:
+            self.plot_iteration(goid_fraction)
+
+    def plot_iteration(self, goid_fraction: float) -> None:
+        """The goal-space picture of the last outer iteration (drawn by the iteration listener), written to
+        ``<plot_dir>/goals_<iteration>.png`` and logged as the image ``curriculum/goal_space``."""
+        from sb3_goalgan.plotting import plot_curriculum_iteration
 
         out = None if self.plot_dir is None else os.path.join(self.plot_dir, f"goals_{self.iteration:04d}.png")
-        figure = plot_goal_space(
-            self.adapter,
-            goals=self.last_labelled_goals,
-            labels=self.last_labels,
-            title=f"{self.method}: iteration {self.iteration}, {self.total_env_steps} env steps, "
-            f"GOID {goid_fraction:.2f}",
-        )
+        figure = plot_curriculum_iteration(self, goid_fraction)
         _log_figure(self.logger, "curriculum/goal_space", figure, out)
 
     def _on_training_end(self) -> None:
@@ -279,17 +284,19 @@ class CoverageEvalCallback(_CoverageEvalCallback):
     def _evaluate(self) -> Any:
         if not (self.count_curriculum_steps and self._curriculum is not None):
             return super().evaluate()
-        # Report learner + curriculum steps in the CSV (same x-axis as benchmarks/goalgan_coverage.py).
+        # Report learner + curriculum steps in the CSV (the x-axis of the benchmark runner).
         log_path, self.log_path = self.log_path, None
         try:
             result = super().evaluate()
         finally:
             self.log_path = log_path
         if log_path is not None:
-            from sb3_goalgan.goals.coverage import append_result_row
+            from sb3_goalgan.common.results import append_row
 
             steps = self.num_timesteps + int(self._curriculum.curriculum_env_steps)
-            append_result_row(log_path, self.method, self.env_id or "", self.seed, steps, result.coverage)
+            row = {"method": self.method, "env": self.env_id or "", "seed": self.seed, "env_steps": steps,
+                   "coverage": result.coverage}
+            append_row(log_path, row, "coverage")
         self.logger.record("eval/coverage_env_steps", self.num_timesteps + self._curriculum.curriculum_env_steps)
         return result
 

@@ -12,8 +12,9 @@ from goalgail_helpers import (
     record_fetch_reach,
 )
 from stable_baselines3 import DDPG, HerReplayBuffer
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -113,14 +114,54 @@ def test_save_load_round_trip(tmp_path, demos) -> None:
     loaded.learn(150)
 
 
+# The eval env's dense reward (-distance to the goal each step), so that a return depends on the policy and the
+# goals: with the sparse reward an untrained policy's returns are all -50 whatever it does.
+DENSE = dict(reward_type="dense")
+
+
+class _ReplayEvaluation(BaseCallback):
+    """After each evaluation of its EvalCallback: ``evaluate_policy`` of the model as it is at that moment, on a
+    fresh dense-reward eval env seeded with ``seed``."""
+
+    def __init__(self, seed: int) -> None:
+        super().__init__()
+        self.seed = seed
+        self.replays: list[tuple[int, list[float], list[int]]] = []
+
+    def _on_step(self) -> bool:
+        eval_env = make_vec_env(ENV_ID, n_envs=1, seed=self.seed, env_kwargs=DENSE)
+        rewards, lengths = evaluate_policy(self.model, eval_env, n_eval_episodes=2, deterministic=True,
+                                           return_episode_rewards=True)
+        self.replays.append((self.num_timesteps, list(rewards), list(lengths)))
+        return True
+
+
 def test_n_envs_eval_callback_progress_bar(tmp_path, demos) -> None:
     env = make_vec_env(ENV_ID, n_envs=2, seed=0)
     kwargs = {**FAST, "train_freq": 10}
     model = GoalGAIL("MultiInputPolicy", env, demonstrations=demos, seed=0, **kwargs)
-    eval_cb = EvalCallback(make_vec_env(ENV_ID, n_envs=1), eval_freq=100, n_eval_episodes=2, log_path=str(tmp_path))
+    same_seed, other_seed = _ReplayEvaluation(seed=7), _ReplayEvaluation(seed=8)
+    eval_cb = EvalCallback(make_vec_env(ENV_ID, n_envs=1, seed=7, env_kwargs=DENSE), eval_freq=100,
+                           n_eval_episodes=2, log_path=str(tmp_path),
+                           callback_after_eval=CallbackList([same_seed, other_seed]))
     model.learn(300, callback=eval_cb, progress_bar=True)
-    assert model.num_timesteps == 300 and eval_cb.last_mean_reward <= 0
-    assert len(eval_cb.evaluations_results) >= 1
+    assert model.num_timesteps == 300
+    # eval_freq counts callback calls: with 2 envs one evaluation, after 100 calls = 200 env steps
+    assert eval_cb.evaluations_timesteps == [200]
+    results, lengths = np.asarray(eval_cb.evaluations_results), np.asarray(eval_cb.evaluations_length)
+    assert results.shape == lengths.shape == (1, 2)  # n_eval_episodes episodes were run
+    np.testing.assert_array_equal(lengths, 50)  # FetchReach's time limit (it never terminates)
+    assert np.all((results > -50) & (results < 0))  # 50 steps of -distance, a distance below 1 m
+    assert np.asarray(eval_cb.evaluations_successes).shape == (1, 2)
+    assert eval_cb.last_mean_reward == pytest.approx(results[-1].mean())
+    # exactly what evaluate_policy gives for that model on an env seeded alike, and not on another seed's goals
+    assert [step for step, _, _ in same_seed.replays] == [200]
+    np.testing.assert_array_equal(results[0], same_seed.replays[0][1])
+    np.testing.assert_array_equal(lengths[0], same_seed.replays[0][2])
+    assert not np.array_equal(results[0], other_seed.replays[0][1])
+    saved = np.load(tmp_path / "evaluations.npz")
+    np.testing.assert_array_equal(saved["timesteps"], [200])
+    np.testing.assert_array_equal(saved["results"], results)
 
 
 def test_demonstrations_from_path_and_buffer_kwargs(tmp_path, demos) -> None:

@@ -10,8 +10,9 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_goalgan.envs  # noqa: F401
 from sb3_goalgan.checkpoint import TrainingCheckpoint
+from sb3_goalgan.experiments.curriculum import run_curriculum
 from sb3_goalgan.goalgan import GoalCurriculumWrapper, GoalGANCallback
-from sb3_goalgan.goalgan.experiment import run_curriculum
+from sb3_goalgan.plotting import GoalSpacePlotCallback
 
 th.set_num_threads(1)
 PM2 = "sb3_goalgan/PointMass2D-v0"
@@ -60,7 +61,7 @@ def test_wrapper_records_failures_and_l2_reward():
 def test_negative_sparse_reward_is_minus_one_until_the_goal_and_survives_the_callback():
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    from sb3_goalgan.goalgan.experiment import make_curriculum_env
+    from sb3_goalgan.experiments.curriculum import make_curriculum_env
 
     env = GoalCurriculumWrapper(gym.make(PM2), reward_type="negative_sparse")
     env.set_goals(np.array([[0.0, 4.0]], dtype=np.float32))
@@ -238,9 +239,10 @@ def test_curriculum_logs_its_keys_with_progress_bar(tmp_path):
     model.set_logger(configure(str(tmp_path), ["csv"]))
     cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
                          init_episodes=1, seed=0)
-    cb.plot_dir = str(tmp_path / "goals")
-    model.learn(512, callback=cb, progress_bar=True)
+    plot_cb = GoalSpacePlotCallback(tmp_path / "goals")
+    model.learn(512, callback=[cb, plot_cb], progress_bar=True)  # found through the progress bar's nested list
     assert len(list((tmp_path / "goals").glob("goals_*.png"))) == cb.iteration >= 2
+    assert cb.iteration_listeners == ()  # removed at the end of training
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
     for key in ("goid_fraction", "buffer_size", "gan_d_loss", "gan_g_loss", "n_goals", "total_env_steps",
                 "too_easy_fraction", "too_hard_fraction"):

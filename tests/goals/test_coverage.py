@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
+from sb3_goalgan.common.results import columns, read_rows
 from sb3_goalgan.goals import CoverageEvalCallback, evaluate_coverage, make_adapter
-from sb3_goalgan.goals.coverage import RESULTS_COLUMNS, read_results
 
 
 def straight_line(obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -115,8 +115,8 @@ def test_sb3_model_and_callback(tmp_path) -> None:
     model.learn(total_timesteps=128, callback=callback)
     with open(log_path, newline="") as f:
         rows = list(csv.reader(f))
-    assert tuple(rows[0]) == RESULTS_COLUMNS
-    parsed = read_results(log_path)
+    assert tuple(rows[0]) == columns("coverage")
+    parsed = read_rows(log_path)
     assert [r["env_steps"] for r in parsed] == [0, 64, 128]
     assert {r["method"] for r in parsed} == {"test"}
     assert {r["env"] for r in parsed} == {"sb3_goalgan/PointMass2D-v0"}
@@ -127,5 +127,5 @@ def test_sb3_model_and_callback(tmp_path) -> None:
     callback2 = CoverageEvalCallback(gym.make("sb3_goalgan/PointMass2D-v0"), eval_freq=1000, log_path=log_path)
     callback2.init_callback(model)
     result2 = callback2.evaluate()
-    assert len(read_results(log_path)) == 4
+    assert len(read_rows(log_path)) == 4
     assert model.logger.name_to_value["eval/coverage"] == pytest.approx(result2.coverage)

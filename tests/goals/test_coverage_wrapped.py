@@ -5,7 +5,7 @@ import gymnasium_robotics
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_goalgan.goalgan.experiment import make_curriculum_env
+from sb3_goalgan.experiments.curriculum import make_curriculum_env
 from sb3_goalgan.goals import make_adapter
 from sb3_goalgan.goals.coverage import evaluate_coverage
 

@@ -6,8 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from sb3_goalgan.common.results import append_row
 from sb3_goalgan.goals import make_adapter
-from sb3_goalgan.goals.coverage import CoverageResult, append_result_row
+from sb3_goalgan.goals.coverage import CoverageResult
 from sb3_goalgan.plotting import plot_curves, plot_goal_space
 
 
@@ -52,7 +53,9 @@ def test_plot_curves_from_csv(tmp_path) -> None:
         path = tmp_path / f"{method}.csv"
         for seed in range(3):
             for steps in range(0, 5001, 1000):
-                append_result_row(path, method, "PointMaze_UMaze-v3", seed, steps + seed, steps / 5000 * (seed + 1) / 4)
+                row = {"method": method, "env": "PointMaze_UMaze-v3", "seed": seed, "env_steps": steps + seed,
+                       "coverage": steps / 5000 * (seed + 1) / 4}
+                append_row(path, row, "coverage")
         paths.append(path)
     out = tmp_path / "curves.png"
     ax = plot_curves(paths, out=out, reference={"paper": 0.7}).axes[0]

@@ -47,7 +47,7 @@ def _scalars(tb_dir: str) -> tuple[dict[str, list[tuple[int, float]]], set[str]]
 
 
 def test_goalgan_tensorboard_checkpoint_resume_enjoy_plots(tmp_path, capsys):
-    from sb3_goalgan.goals.coverage import read_results
+    from sb3_goalgan.common.results import read_rows as read_results
     from sb3_goalgan.zoo.callbacks import curriculum_path
 
     logs, tb = str(tmp_path / "logs"), str(tmp_path / "tb")

@@ -88,7 +88,7 @@ def test_goalgan_pointmass_train_enjoy_all_plots(tmp_path, capsys):
                    "--seed", "2", "-f", logs, "--eval-freq", "300", "--eval-episodes", "2", "--verbose", "0",
                    "-params", "n_steps:200", "batch_size:100", TINY_CURRICULUM])
     run = _run_dir(logs, "trpo", PM2)
-    from sb3_goalgan.goals.coverage import read_results
+    from sb3_goalgan.common.results import read_rows as read_results
 
     rows = read_results(os.path.join(run, "coverage.csv"))
     assert [r["method"] for r in rows] == ["goalgan"] * len(rows) and len(rows) >= 3

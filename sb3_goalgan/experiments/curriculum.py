@@ -1,35 +1,30 @@
-"""One curriculum run, end to end: env copies, learner, curriculum, periodic coverage, CSV rows.
+"""A Goal GAN curriculum job, end to end: env copies, learner, curriculum, coverage every ``eval_every`` env steps.
 
-Shared by ``python -m sb3_goalgan.demo`` and ``benchmarks/goalgan_coverage.py`` so both measure the same thing.
-The budget counts *every* env step: the learner's plus the curriculum's own labelling / oracle rollouts, as the
+Shared by ``make demo`` (:mod:`sb3_goalgan.demo`) and the benchmark runner, so both measure the same thing. The
+budget counts *every* env step: the learner's plus the curriculum's own labelling / oracle rollouts, as the
 paper's curves do.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_goalgan.checkpoint import TrainingCheckpoint
-from sb3_goalgan.common.io import atomic_write_text
+from sb3_goalgan.experiments.config import ZooEntry
+from sb3_goalgan.experiments.evaluation import CoverageEvaluator
+from sb3_goalgan.experiments.loop import LoopResult, fixed_chunks, run_resumable
 from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
-from sb3_goalgan.goals import make_adapter
-from sb3_goalgan.goals.coverage import CoverageResult, evaluate_coverage
+from sb3_goalgan.goals.coverage import CoverageResult
 
 LEARNERS = ("trpo", "ppo", "sac_her")
-RESULT_FIELDS = ("method", "env", "seed", "env_steps", "coverage")
 
 
 def is_maze(env_id: str) -> bool:
@@ -57,7 +52,7 @@ def make_curriculum_env(
     :param reward_type: the wrappers' reward (see :class:`GoalCurriculumWrapper`; the ``uniform_l2`` method
         replaces it with its own)
     """
-    import gymnasium_robotics  # noqa: F401  (registers the maze / Fetch ids)
+    import gymnasium_robotics  # (registers the maze / Fetch ids)
 
     import sb3_goalgan.envs  # noqa: F401  (registers the point-mass ids)
 
@@ -74,7 +69,8 @@ def make_curriculum_env(
 
 
 def make_learner(learner: str, env: VecEnv, seed: int | None, **kwargs: Any) -> BaseAlgorithm:
-    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, or SAC + HER."""
+    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, or SAC + HER; ``kwargs`` override the
+    defaults (the benchmark suites pass their zoo config's)."""
     if learner == "trpo":
         from sb3_contrib import TRPO
 
@@ -87,7 +83,7 @@ def make_learner(learner: str, env: VecEnv, seed: int | None, **kwargs: Any) -> 
         defaults = dict(n_steps=2048 // env.num_envs, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]))
         return PPO("MultiInputPolicy", env, seed=seed, **{**defaults, **kwargs})
     if learner == "sac_her":
-        from stable_baselines3 import HerReplayBuffer
+        from stable_baselines3 import SAC, HerReplayBuffer
 
         defaults = dict(
             replay_buffer_class=HerReplayBuffer,
@@ -98,6 +94,32 @@ def make_learner(learner: str, env: VecEnv, seed: int | None, **kwargs: Any) -> 
         )
         return SAC("MultiInputPolicy", env, seed=seed, **{**defaults, **kwargs})
     raise ValueError(f"unknown learner {learner!r}; choose one of {LEARNERS}")
+
+
+#: zoo ``--algo`` -> learner of :func:`make_learner`.
+ZOO_LEARNERS = {"trpo": "trpo", "ppo": "ppo", "sac": "sac_her"}
+
+
+def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
+    """The :func:`run_curriculum` arguments (learner, its kwargs, env / adapter / callback kwargs, reward, coverage
+    rollouts) that train what ``python -m sb3_goalgan.zoo train --algo <algo>`` trains from ``entry``.
+
+    :param entry: a zoo config entry with a ``GoalCurriculumWrapper`` and a ``GoalGANCallback``
+    :param algo: the zoo ``--algo`` (``trpo``, ``ppo``, or ``sac`` with the entry's ``HerReplayBuffer``)
+    """
+    if algo not in ZOO_LEARNERS:
+        raise ValueError(f"curriculum jobs run on {sorted(ZOO_LEARNERS)}, not {algo!r}")
+    learner_kwargs = entry.learner_kwargs()
+    if algo == "sac" and learner_kwargs.pop("replay_buffer_class", "HerReplayBuffer") != "HerReplayBuffer":
+        raise ValueError(f"{entry.conf}: the sac learner of a curriculum job takes HerReplayBuffer")
+    wrapper = entry.wrapper_kwargs()
+    callback_kwargs = entry.curriculum_kwargs()
+    return dict(
+        method=callback_kwargs.pop("method", "goalgan"), learner=ZOO_LEARNERS[algo], learner_kwargs=learner_kwargs,
+        callback_kwargs=callback_kwargs, env_kwargs=entry.env_kwargs(),
+        adapter_kwargs=wrapper.get("adapter_kwargs") or None, reward_type=wrapper.get("reward_type", "env"),
+        n_eval_rollouts=int(entry.coverage_kwargs().get("n_rollouts", 1)),
+    )
 
 
 @dataclass
@@ -169,108 +191,54 @@ def run_curriculum(
         termination on success: see :class:`GoalCurriculumWrapper`)
     :param csv_path: this CSV (``method,env,seed,env_steps,coverage``) is rewritten with every row so far after
         each evaluation
-    :param checkpoint_dir: if set, the run is saved there after each evaluation (learner, replay buffer,
-        curriculum, RNG states, rows: a :class:`~sb3_goalgan.checkpoint.TrainingCheckpoint`) and a call with the
-        same arguments resumes from the last save instead of starting over; the folder is removed at the end
-        (unless ``keep_checkpoint``)
+    :param checkpoint_dir: if set, the run is saved there after each evaluation and a call with the same
+        arguments resumes from the last save instead of starting over (:func:`~sb3_goalgan.experiments.loop.
+        run_resumable`); the folder is removed at the end unless ``keep_checkpoint``
     :param keep_checkpoint: also save after the last evaluation and keep the folder, so that a later call with a
         larger ``total_env_steps`` extends the finished run (and one with the same budget trains no further)
     :param on_eval: optional ``f(run, model, callback)`` called after each evaluation (pictures, logging)
     """
     th.manual_seed(seed)
-    checkpoint = TrainingCheckpoint(checkpoint_dir) if checkpoint_dir else None
     env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs, reward_type=reward_type)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
     model = make_learner(learner, env, seed, **(learner_kwargs or {}))
     callback = GoalGANCallback(method=method, seed=seed, adapter_kwargs=adapter_kwargs, verbose=verbose,
                                **(callback_kwargs or {}))
+    evaluator = CoverageEvaluator(eval_env, seed, n_eval_rollouts, adapter_kwargs)
     run = CurriculumRun()
-    rng = np.random.default_rng(seed)
-    meta: dict[str, Any] = {"resumed": 0}
-    if checkpoint is not None and checkpoint.exists():
-        model, env, meta = checkpoint.load(type(model), env, callback=callback)
-        rng.bit_generator.state = meta["eval_rng"]
-        run.rows, run.wall_seconds, run.eval_seconds = meta["rows"], meta["wall_seconds"], meta["eval_seconds"]
-        run.resumed = meta["resumed"]
-        if meta.get("last_coverage") is not None:
-            run.last_coverage = CoverageResult(**{k: np.asarray(v) if k in ("per_goal", "goals") else v
-                                                  for k, v in meta["last_coverage"].items()})
-        if verbose:
-            print(f"[{method}/{learner}/{env_id}/seed {seed}] resumed at {model.num_timesteps} learner env steps")
-    eval_adapter = make_adapter(eval_env, **(adapter_kwargs or {}))
-    eval_goals = eval_adapter.feasible_goals()
-    start = time.perf_counter() - run.wall_seconds
 
-    def write_csv() -> None:
-        # Rewritten whole (and atomically), so a resumed run never repeats a row measured after its last
-        # checkpoint and a kill mid-write never leaves a torn file.
-        text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=RESULT_FIELDS)
-        writer.writeheader()
-        writer.writerows(run.rows)
-        atomic_write_text(csv_path, text.getvalue())
+    def sync(loop: LoopResult) -> None:
+        run.rows, run.last_coverage, run.eval_seconds = loop.rows, evaluator.last, loop.eval_seconds
+        if on_eval is not None:
+            on_eval(run, loop.model, callback)
 
-    if csv_path and run.resumed:
-        write_csv()  # the checkpoint's rows: drops any row measured after it, before the kill
-
-    def evaluate(env_steps: int) -> None:
-        eval_start = time.perf_counter()
-        result = evaluate_coverage(model, eval_env, adapter=eval_adapter, goals=eval_goals,
-                                   n_rollouts=n_eval_rollouts, deterministic=True, seed=int(rng.integers(2**31)))
-        run.last_coverage = result
-        run.eval_seconds += time.perf_counter() - eval_start
-        row = {"method": method, "env": env_id, "seed": seed, "env_steps": env_steps, "coverage": result.coverage}
-        run.rows.append(row)
-        if csv_path:
-            write_csv()
-        if verbose:
-            print(f"[{method}/{learner}/{env_id}/seed {seed}] env steps {env_steps}: coverage {result.coverage:.3f}")
-
-    if not run.rows:
-        evaluate(0)
     # Chunks a multiple of the on-policy rollout so each learn() call ends on an update.
     chunk = eval_every
     rollout = getattr(model, "n_steps", 0) * n_envs
     if rollout:
         chunk = max(rollout, (eval_every // rollout) * rollout)
-    total = run.rows[-1]["env_steps"]  # a checkpoint is saved right after an evaluation: where training stood
-    next_eval = (total // eval_every + 1) * eval_every
-    trained = False
-    while total < total_env_steps:
-        trained = True
-        model.learn(chunk, callback=callback, reset_num_timesteps=False)
-        total = callback.total_env_steps
-        if total >= next_eval or total >= total_env_steps:
-            run.wall_seconds = time.perf_counter() - start
-            evaluate(total)
-            if on_eval is not None:
-                on_eval(run, model, callback)
-            next_eval = (total // eval_every + 1) * eval_every
-            if checkpoint is not None and (keep_checkpoint or total < total_env_steps):
-                last = run.last_coverage
-                meta.update(rows=run.rows, wall_seconds=time.perf_counter() - start, eval_seconds=run.eval_seconds,
-                            eval_rng=rng.bit_generator.state,
-                            # What the summary needs if a rerun finds the job already at its budget (a kill after
-                            # the last save): the callback's own state is applied only when training starts.
-                            curriculum=dict(seconds=callback.curriculum_seconds,
-                                            env_steps=callback.curriculum_env_steps,
-                                            label_history=callback.label_history),
-                            last_coverage=None if last is None else dict(
-                                coverage=last.coverage, per_goal=last.per_goal.tolist(), goals=last.goals.tolist(),
-                                env_steps=last.env_steps, n_rollouts=last.n_rollouts))
-                checkpoint.save(model, meta, venv=env, callback=callback)
-    run.wall_seconds = time.perf_counter() - start
-    if trained or "curriculum" not in meta:
+    loop = run_resumable(
+        make_model=lambda venv: model, model_class=type(model), venv=env, evaluator=evaluator,
+        key={"method": method, "env": env_id, "seed": seed}, total_env_steps=total_env_steps, eval_every=eval_every,
+        chunk=fixed_chunks(chunk), env_steps=lambda m: callback.total_env_steps, callback=callback,
+        csv_path=csv_path, checkpoint_dir=checkpoint_dir, keep_checkpoint=keep_checkpoint,
+        # What the summary needs if a rerun finds the job already at its budget (a kill after the last save): the
+        # callback's own state is applied only when training starts.
+        extra=lambda: dict(seconds=callback.curriculum_seconds, env_steps=callback.curriculum_env_steps,
+                           label_history=callback.label_history),
+        on_eval=sync, verbose=verbose,
+    )
+    run.rows, run.last_coverage = loop.rows, evaluator.last
+    run.wall_seconds, run.eval_seconds, run.resumed = loop.wall_seconds, loop.eval_seconds, loop.resumed
+    if loop.trained or not loop.extra:
         run.curriculum_seconds = callback.curriculum_seconds
         run.curriculum_env_steps = callback.curriculum_env_steps
     else:
-        run.curriculum_seconds = meta["curriculum"]["seconds"]
-        run.curriculum_env_steps = meta["curriculum"]["env_steps"]
-        callback.label_history = list(meta["curriculum"]["label_history"])
-    run.learner_env_steps = int(model.num_timesteps)
-    run.model, run.callback = model, callback
-    env.close()
-    if checkpoint is not None and not keep_checkpoint:
-        checkpoint.remove()
+        run.curriculum_seconds = loop.extra["seconds"]
+        run.curriculum_env_steps = loop.extra["env_steps"]
+        callback.label_history = list(loop.extra["label_history"])
+    run.learner_env_steps = int(loop.model.num_timesteps)
+    run.model, run.callback = loop.model, callback
+    loop.venv.close()
     return run

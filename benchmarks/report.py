@@ -1,0 +1,131 @@
+"""The one summary step: from the per-job CSV + JSON files of a results area, ``summary.md`` (every finished job),
+``aggregate.md`` / ``aggregate.json`` (seed means and 95% intervals, :mod:`aggregate`), one plot per suite and env
+(mean +- 95% interval bands), and the README's results rows (:data:`HEADLINES`). Run through
+``python benchmarks/run.py --summary [--readme README.md]``.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from aggregate import aggregate, headline_table, load_groups
+
+from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
+from sb3_goalgan.common.results import read_rows
+
+_RUN = "python benchmarks/run.py"
+
+#: The README's Goal GAN result rows: every method at the same env steps, on the finished jobs.
+HEADLINES: list[dict[str, Any]] = [
+    *(dict(title=f"Point mass {n}-D, TRPO", suite="pointmass", env=f"sb3_goalgan_PointMass{n}D-v0",
+           methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
+           command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass{n}D-v0 --methods goalgan uniform "
+                   "uniform_l2 fit_all oracle --seeds 0 1 2")
+      for n in range(2, 7)),
+    dict(title="U-maze, fixed start, TRPO", suite="umaze_trpo", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
+         command=f"{_RUN} --suite umaze_trpo --methods goalgan uniform_feasible uniform_l2 fit_all oracle "
+                 "--seeds 0 1 2"),
+    dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "uniform_feasible"], threshold=0.9,
+         command=f"{_RUN} --suite umaze_sac_neg --methods goalgan uniform_feasible --seeds 0 1 2"),
+]
+README_MARKERS = {"goalgan": ("<!-- goalgan-results:start -->", "<!-- goalgan-results:end -->")}
+
+#: Paper reference points (Florensa et al. 2018): N-dim point mass coverage after 100 outer iterations.
+PAPER_POINTMASS = {
+    "goalgan": {2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0, 6: 0.9},
+    "uniform": {2: 0.58, 3: 0.13, 4: 0.05, 5: 0.0, 6: 0.0},
+    "fit_all": {2: 0.99, 3: 0.85, 4: 0.42, 5: 0.33, 6: 0.13},
+}
+#: Aggregation grid and thresholds per area.
+AGGREGATE = {"goalgan": dict(every=50_000, thresholds=[0.9, 0.95]),
+             "goalgail": dict(every=10_000, thresholds=[0.6, 0.8, 0.9])}
+
+
+def _jobs(folder: str) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
+    """(csv path, summary, rows) of every finished job (a CSV with its JSON) in ``folder``."""
+    out = []
+    for json_path in sorted(glob.glob(os.path.join(folder, "*__s*.json"))):
+        csv_path = json_path[: -len(".json")] + ".csv"
+        if os.path.exists(csv_path):
+            out.append((csv_path, read_json(json_path), read_rows(csv_path)))
+    return out
+
+
+def _curves(folder: str, metric: str) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
+    """:func:`_jobs` whose rows are of ``metric`` (an area may hold other suites', e.g. throughput's)."""
+    return [(p, info, rows) for p, info, rows in _jobs(folder) if rows and metric in rows[0]]
+
+
+def summary_table(folder: str, metric: str, threshold: float) -> str:
+    """Markdown: one line per finished job. Curves oscillate from one evaluation to the next (a policy forgetting
+    goals), so besides the final value: the best, the mean of the last three and the first step >= ``threshold``."""
+    coverage = metric == "coverage"
+    head = ["suite", "env", "method", "seed", "env steps", "final", "best", "mean of last 3", f"first >= {threshold}"]
+    head += ["labelling share of env steps", "curriculum share of train time"] if coverage else ["train env steps/s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for csv_path, info, rows in _curves(folder, metric):
+        values = [r[metric] for r in rows]
+        first = next((f"{r['env_steps'] / 1000:.0f}k" for r in rows if r[metric] >= threshold), "-")
+        suite = os.path.basename(csv_path).split("__")[0]
+        cells = [suite, str(info["env"]), str(info["method"]), str(info["seed"]),
+                 f"{rows[-1]['env_steps'] / 1000:.0f}k",
+                 f"{values[-1]:.3f}", f"{max(values):.3f}", f"{np.mean(values[-3:]):.3f}", first]
+        if coverage:
+            cells += [f"{info.get('labelling_share_of_env_steps', 0):.1%}",
+                      f"{info.get('curriculum_share_of_train_time', 0):.1%}"]
+        else:
+            cells.append(f"{info.get('train_env_steps_per_second', float('nan')):.0f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_area(folder: str, area: str, metric: str) -> list[str]:
+    """One PNG per (suite, env) of ``folder``: each method's mean over its finished seeds, 95% interval band."""
+    import matplotlib.pyplot as plt
+
+    from sb3_goalgan.plotting import plot_curves
+
+    groups: dict[tuple[str, str], list[str]] = {}
+    for csv_path, _, _ in _curves(folder, metric):
+        suite, env = os.path.basename(csv_path).split("__")[:2]
+        groups.setdefault((suite, env), []).append(csv_path)
+    written = []
+    for (suite, env), paths in sorted(groups.items()):
+        reference = None
+        if suite.split("-")[0] == "pointmass" and "PointMass" in env:
+            n = int(env.split("PointMass")[1][0])
+            reference = {f"paper {m}": v[n] for m, v in PAPER_POINTMASS.items()}
+        if area == "goalgail" and suite == "noisy":
+            expert = [read_json(p[: -len(".csv")] + ".json")["demos"]["expert_success_check"] for p in paths]
+            reference = {"noisy expert": float(np.mean(expert))}
+        out = os.path.join(folder, f"{suite}__{env}.png")
+        fig = plot_curves(paths, metric=metric, out=out, reference=reference, band="ci95",
+                          title=f"{env} ({suite}): {metric} vs env steps, mean and 95% interval over seeds")
+        plt.close(fig)
+        written.append(out)
+    return written
+
+
+def write_area(folder: str, area: str, metric: str) -> None:
+    threshold = 0.95 if metric == "coverage" else 0.8
+    text = (f"Generated by `{_RUN} --summary` from the finished jobs here (a CSV with its JSON).\n\n"
+            + summary_table(folder, metric, threshold))
+    atomic_write_text(os.path.join(folder, "summary.md"), text)
+    aggregate(folder, metric, **AGGREGATE[area])
+    plots = plot_area(folder, area, metric)
+    print(f"{folder}: summary.md, aggregate.md/json, {len(plots)} plots")
+
+
+def write_readme(readme: str, results: str, areas: Sequence[str] = ("goalgan",)) -> None:
+    """The README's results rows (between the area's markers) regenerated from the finished jobs."""
+    for area in areas:
+        groups = load_groups(os.path.join(results, area), "coverage", finished_only=True)
+        if not replace_marked_block(readme, *README_MARKERS[area], headline_table(groups, HEADLINES)):
+            raise SystemExit(f"{readme} has no {' / '.join(README_MARKERS[area])} markers")
+        print(f"wrote the {area} results rows of {readme}")

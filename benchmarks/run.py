@@ -1,0 +1,488 @@
+"""The one benchmark runner: every suite of ``suites.py``, one job = suite x env x method x seed, resumable.
+
+::
+
+    python benchmarks/run.py --list
+    python benchmarks/run.py --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan uniform --seeds 0 1 2
+    python benchmarks/run.py --suite umaze_trpo --methods goalgan oracle --workers 2
+    python benchmarks/run.py --suite expert --methods goalgail her --seeds 0 1 2 --ray-address auto
+    python benchmarks/run.py --summary --readme README.md    # tables, aggregates, plots and the README's rows
+
+Each job runs in its own process (one torch thread), on a local pool of ``--workers`` processes (default: one per
+core) or as Ray tasks (``--ray-address``; ``local`` starts a private instance). Its rows go to
+``results/<area>/<job>.csv`` after every evaluation and its summary to ``<job>.json`` at the end, with the command
+that reproduces it through this runner and the zoo command that trains the same model.
+
+Resuming: after every evaluation a job saves an all-or-nothing checkpoint (``results/<area>/checkpoints/<job>/``,
+git-ignored; :mod:`sb3_goalgan.checkpoint`), and rerunning the same command goes on from the newest complete one.
+A job whose JSON exists is done and skipped; a Goal GAN job keeps its last checkpoint, so a larger ``--steps``
+extends it. A job's process holds a lock (``flock``) for as long as it runs, so a second runner skips a job that is
+still running instead of racing it; killing the runner (even with SIGKILL) takes its job processes down
+(Linux ``PR_SET_PDEATHSIG``). Job logs: ``results/<area>/checkpoints/<job>.log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import dataclasses
+import fcntl
+import functools
+import json
+import os
+import platform
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
+
+from suites import SUITES, Suite  # noqa: E402  (beside this script)
+
+from sb3_goalgan.common.io import DamagedFileError, read_json  # noqa: E402
+from sb3_goalgan.common.results import read_rows, write_rows, write_summary  # noqa: E402
+
+RESULTS = os.path.join(HERE, "results")
+OVERRIDE_SECTIONS = {"learner", "curriculum", "wrapper", "coverage", "options"}
+#: Return code of a job that was not started because another live process holds its lock.
+BUSY = -1000
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    suite: str
+    env: str
+    method: str
+    seed: int
+    steps: int | None = None  # None: the suite's
+    eval_every: int | None = None
+    tag: str = ""  # a variant: job names get "<suite>-<tag>"
+    overrides: str = ""  # JSON: {"learner": ..., "curriculum": ..., "wrapper": ..., "coverage": ...}
+
+    @property
+    def spec(self) -> Suite:
+        return SUITES[self.suite]
+
+    @property
+    def name(self) -> str:
+        suite = f"{self.suite}-{self.tag}" if self.tag else self.suite
+        return f"{suite}__{self.env.replace('/', '_')}__{self.method}__s{self.seed}"
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """The suite's kind-specific options, with the job's ``"options"`` overrides (e.g. ``n_eval``)."""
+        return {**self.spec.options, **(json.loads(self.overrides).get("options", {}) if self.overrides else {})}
+
+    @property
+    def budget(self) -> int:
+        return int(self.steps or self.spec.steps or 0)
+
+    def paths(self, results: str) -> dict[str, str]:
+        area = os.path.join(results, self.spec.area)
+        base = os.path.join(area, self.name)
+        ckpt = os.path.join(area, "checkpoints")
+        return {"csv": base + ".csv", "json": base + ".json", "checkpoint": os.path.join(ckpt, self.name),
+                "lock": os.path.join(ckpt, self.name + ".lock"), "log": os.path.join(ckpt, self.name + ".log"),
+                "zoo": os.path.join(ckpt, "zoo_runs", self.name)}
+
+    def command(self) -> str:
+        """The runner command that makes (or resumes) this job alone."""
+        args = ["python", "benchmarks/run.py", "--suite", self.suite, "--envs", self.env, "--methods", self.method,
+                "--seeds", str(self.seed)]
+        if self.steps:
+            args += ["--steps", str(self.steps)]
+        if self.eval_every:
+            args += ["--eval-every", str(self.eval_every)]
+        if self.tag:
+            args += ["--tag", self.tag]
+        if self.overrides:
+            args += ["--overrides", self.overrides]
+        return " ".join(shlex.quote(a) for a in args)
+
+
+def make_jobs(suite: Suite, envs: Sequence[str] | None = None, methods: Sequence[str] | None = None,
+              seeds: Sequence[int] | None = None, steps: int | None = None, eval_every: int | None = None,
+              tag: str = "", overrides: str = "") -> list[Job]:
+    """The suite's jobs (or a subset), env-major then seed, so early results cover every method."""
+    for what, given, known in (("methods", methods, list(suite.methods)), ("envs", envs, list(suite.envs))):
+        unknown = sorted(set(given or ()) - set(known))
+        if unknown and what == "methods":
+            raise SystemExit(f"suite {suite.name}: unknown methods {unknown}; it has {known}")
+    return [Job(suite.name, env, method, int(seed), steps, eval_every, tag, overrides)
+            for env in envs or suite.envs for seed in (seeds if seeds is not None else suite.seeds)
+            for method in methods or suite.methods]
+
+
+# -- one job, in its own process -------------------------------------------------------------------------------------
+def _entry(job: Job) -> Any:
+    from sb3_goalgan.experiments.config import ZooEntry
+
+    suite = job.spec
+    entry = ZooEntry.load(suite.conf, job.env)
+    overrides: dict[str, dict[str, Any]] = {}
+    for layer in (suite.overrides, suite.method_overrides.get(job.method, {}),
+                  json.loads(job.overrides) if job.overrides else {}):
+        for section, values in layer.items():
+            if section != "options":
+                overrides.setdefault(section, {}).update(values)
+    if suite.kind == "curriculum":
+        overrides.setdefault("curriculum", {})["method"] = job.method
+        overrides.setdefault("coverage", {})["eval_freq"] = job.eval_every or suite.eval_every
+    return entry.override(**overrides)
+
+
+def _finished_steps(job: Job, paths: dict[str, str]) -> int | None:
+    """Env steps of a finished job (its JSON), or None; a damaged JSON is reported and removed (the job reruns)."""
+    if not os.path.exists(paths["json"]):
+        return None
+    try:
+        return int(read_json(paths["json"])["env_steps"])
+    except (DamagedFileError, KeyError, TypeError, ValueError) as exc:
+        print(f"warning: {job.name}: its summary is unreadable ({exc!r}); running the job again", file=sys.stderr)
+        os.remove(paths["json"])
+        return None
+
+
+def run_curriculum_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:
+    from sb3_goalgan.experiments.config import zoo_command
+    from sb3_goalgan.experiments.curriculum import run_curriculum, run_kwargs_from_entry
+
+    entry = _entry(job)
+    kwargs = run_kwargs_from_entry(entry, job.spec.algo)
+    run = run_curriculum(job.env, seed=job.seed, total_env_steps=job.budget,
+                         eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"],
+                         checkpoint_dir=paths["checkpoint"], keep_checkpoint=True, verbose=verbose, **kwargs)
+    return {"suite": job.suite, "tag": job.tag, "env": job.env, "method": job.method, "seed": job.seed,
+            "learner": kwargs["learner"], "reward_type": kwargs["reward_type"],
+            "callback_kwargs": kwargs["callback_kwargs"], "learner_kwargs": kwargs["learner_kwargs"], **run.summary(),
+            "zoo_command": zoo_command(job.spec.algo, entry, job.seed, job.budget)}
+
+
+def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:
+    import torch as th
+
+    from sb3_goalgan.experiments import goalgail as gg
+    from sb3_goalgan.experiments.config import zoo_command
+    from sb3_goalgan.experiments.evaluation import SuccessEvaluator
+    from sb3_goalgan.experiments.loop import run_resumable
+    from sb3_goalgan.goalgail import GoalGAIL
+
+    entry, options = _entry(job), job.options
+    n_envs = int(options.get("n_envs", 1))
+    demos, demo_info = gg.make_demos(options["demos"], int(options["n_demos"]), job.seed, job.env)
+    venv = gg.make_env(entry, n_envs, job.seed)
+    evaluator = SuccessEvaluator(gg.make_env(entry, 10, 1_000_000 + job.seed, training=False),
+                                 int(options["n_eval"]))
+    loop = run_resumable(
+        make_model=lambda env: gg.make_model(entry, job.method, env, demos, job.seed, n_envs=n_envs),
+        model_class=GoalGAIL, venv=venv, evaluator=evaluator,
+        key={"method": job.method, "env": job.env, "seed": job.seed}, total_env_steps=job.budget,
+        eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"], checkpoint_dir=paths["checkpoint"],
+        verbose=verbose,
+    )
+    model, history = loop.model, [(r["env_steps"], r["success_rate"]) for r in loop.rows]
+    final = history[-1][1]
+    learner = {k: v for k, v in gg.learner_kwargs(entry, n_envs, job.seed).items()}
+    summary = dict(
+        experiment=options["demos"], suite=job.suite, tag=job.tag, env=job.env, method=job.method, seed=job.seed,
+        **gg.METHODS[job.method], env_steps=int(model.num_timesteps), final_success_rate=final,
+        best_success_rate=max(r for _, r in history), curve=history, demos=demo_info,
+        beats_demonstrator=(final > demo_info["expert_success_check"]) if options["demos"] == "noisy" else None,
+        n_envs=n_envs, normalize_obs=entry.normalize_kwargs() is not None, n_eval_episodes=int(options["n_eval"]),
+        eval_every=job.eval_every or job.spec.eval_every,
+        learner=dict(learner, action_noise_std=entry.action_noise_std(),
+                     her=entry.learner_kwargs().get("replay_buffer_kwargs")),
+        goalgail=None if job.method == "her" else {key: getattr(model, key) for key in gg.GOALGAIL_LOGGED},
+        elapsed_seconds=loop.wall_seconds, learn_seconds=loop.learn_seconds, eval_seconds=loop.eval_seconds,
+        train_env_steps_per_second=model.num_timesteps / max(loop.learn_seconds, 1e-9),
+        resumed_from_checkpoint=loop.resumed, threads=th.get_num_threads(),
+        zoo_command=zoo_command(job.spec.algo, entry, job.seed, job.budget,
+                                params=tuple(f"{k}:{v!r}" for k, v in gg.METHODS[job.method].items())),
+    )
+    loop.venv.close()
+    evaluator.eval_env.close()
+    return summary
+
+
+def run_zoo_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:
+    """The zoo command itself (rl-zoo3's layout under ``checkpoints/zoo_runs/<job>/``); rows from its files."""
+    suite = job.spec
+    folder = paths["zoo"]
+    shutil.rmtree(folder, ignore_errors=True)  # a zoo run does not resume: an interrupted one starts over
+    args = [sys.executable, "-m", "sb3_goalgan.zoo", "train", "--algo", suite.algo, "-conf",
+            os.path.join(ROOT, "zoo_configs", suite.conf), "--env", job.env, "--seed", str(job.seed), "-f", folder,
+            "--num-threads", "1", "--verbose", "0", "-n", str(job.budget), "--eval-freq",
+            str(job.eval_every or suite.eval_every)]
+    extra = list(suite.options.get("args", ())) + list(suite.methods[job.method])  # type: ignore[index]
+    params = [a for i, a in enumerate(extra) if _is_param(extra, i)]
+    args += [a for i, a in enumerate(extra) if not _is_param(extra, i) and a not in ("-params", "--hyperparams")]
+    if params:
+        args += ["-params", *params]
+    run_info = paths["zoo"] + ".run.json"
+    env = dict(os.environ, OMP_NUM_THREADS="1", SB3_GOALGAN_RUN_INFO=run_info)
+    # The zoo run dies with this job process (which dies with the runner): no orphan writes into the results.
+    subprocess.run(args, check=True, env=env, cwd=ROOT,
+                   preexec_fn=functools.partial(die_with_parent, os.getpid(), _libc()))
+    run_dir = read_json(run_info)["save_path"]
+    rows = zoo_rows(run_dir, suite.metric, {"method": job.method, "env": job.env, "seed": job.seed}, job.budget)
+    write_rows(paths["csv"], rows, suite.metric)
+    return {"suite": job.suite, "env": job.env, "method": job.method, "seed": job.seed, "run_dir": run_dir,
+            "env_steps": rows[-1]["env_steps"] if rows else 0,
+            "zoo_command": " ".join(shlex.quote(a) for a in ["python", *args[1:]])}
+
+
+def _is_param(args: Sequence[str], i: int) -> bool:
+    """Whether ``args[i]`` is an item of a ``-params`` list (the suite's and the method's go into one list)."""
+    j = i
+    while j > 0 and not args[j - 1].startswith("-"):
+        j -= 1
+    return j > 0 and args[j - 1] in ("-params", "--hyperparams") and not args[i].startswith("-")
+
+
+def zoo_rows(run_dir: str, metric: str, key: dict[str, Any], budget: int) -> list[dict[str, Any]]:
+    """Rows ``method,env,seed,env_steps,<metric>`` of a zoo run folder."""
+    import numpy as np
+
+    if metric == "coverage":
+        return [{**key, "env_steps": r["env_steps"], metric: r["coverage"]}
+                for r in read_rows(os.path.join(run_dir, "coverage.csv"))]
+    if metric == "success_rate":
+        log = np.load(os.path.join(run_dir, "evaluations.npz"))
+        if "successes" not in log or log["successes"].size == 0:
+            raise ValueError(f"{run_dir}/evaluations.npz has no successes (the env reports no is_success)")
+        return [{**key, "env_steps": int(t), metric: float(r)}
+                for t, r in zip(log["timesteps"], log["successes"].mean(axis=1))]
+    if metric == "steps_per_second":
+        import csv
+
+        steps, seconds = 0, 0.0
+        for name in os.listdir(run_dir):
+            if name.endswith("monitor.csv"):
+                with open(os.path.join(run_dir, name)) as f:
+                    rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+                steps += sum(int(float(r["l"])) for r in rows)
+                seconds = max(seconds, float(rows[-1]["t"]) if rows else 0.0)
+        return [{**key, "env_steps": budget, metric: steps / seconds if seconds else float("nan")}]
+    raise ValueError(f"unknown metric {metric!r}")
+
+
+def run_throughput_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:
+    """One interleaved speed / memory comparison (``throughput.py``, beside this script)."""
+    from throughput import run_throughput_job as run
+
+    return run(job, paths, verbose)
+
+
+KINDS = {"curriculum": run_curriculum_job, "goalgail": run_goalgail_job, "zoo": run_zoo_job,
+         "throughput": run_throughput_job}
+
+
+def run_one(job: Job, results: str, verbose: int = 1) -> int:
+    """Run (or resume, or extend) one job in this process; returns 0, or 1 if it was already done (skipped)."""
+    import torch as th
+
+    th.set_num_threads(1)
+    paths = job.paths(results)
+    os.makedirs(os.path.dirname(paths["checkpoint"]), exist_ok=True)
+    done = _finished_steps(job, paths)
+    from sb3_goalgan.checkpoint import TrainingCheckpoint
+
+    has_checkpoint = TrainingCheckpoint(paths["checkpoint"]).exists()
+    if done is not None:
+        # A finished Goal GAN job keeps its last checkpoint, so a larger budget extends it instead of starting over.
+        if not (job.budget > done and has_checkpoint):
+            print(f"skip {job.name} (done at {done} env steps)")
+            return 1
+        print(f"extend {job.name} from {done} to {job.budget} env steps")
+        os.remove(paths["json"])  # unfinished until the extension ends
+    elif os.path.exists(paths["csv"]) and not has_checkpoint:
+        os.remove(paths["csv"])  # an interrupted job without a checkpoint restarts from scratch
+    print(f"run {job.name}", flush=True)
+    start = time.time()
+    summary = KINDS[job.spec.kind](job, paths, verbose)
+    summary.update(elapsed_seconds_this_session=time.time() - start, command=job.command(),
+                   host=platform.node(), python=platform.python_version())
+    write_summary(paths["json"], summary)
+    print(json.dumps({k: v for k, v in summary.items() if k not in ("curve", "final_coverage_map", "label_history",
+                                                                    "learner")}), flush=True)
+    return 0
+
+
+# -- many jobs: local pool or Ray ------------------------------------------------------------------------------------
+def _libc() -> Any:
+    """libc (Linux), for ``prctl``; ``None`` elsewhere. Loaded in the parent, before a fork: a ``dlopen`` in a
+    freshly forked child of a multithreaded process (a Ray worker, the pool's manager thread) can deadlock."""
+    return ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def die_with_parent(parent_pid: int, libc: Any) -> None:
+    """Linux: this process gets SIGKILL when its parent dies, so that killing the runner (even with SIGKILL) takes
+    its pool workers and their job processes down instead of leaving orphans that write into results folders.
+
+    :param parent_pid: the pid of the parent that forked this process; if it is no longer the parent (it died
+        before ``prctl`` took effect and this process was re-parented), exit now
+    :param libc: :func:`_libc` of the parent
+    """
+    if libc is not None:
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+
+def launch(job: Job, results: str, verbose: int = 1) -> dict[str, Any]:
+    """Run one job in a fresh process that holds the job's lock; returns a record (``returncode``, times, log)."""
+    paths = job.paths(results)
+    os.makedirs(os.path.dirname(paths["lock"]), exist_ok=True)
+    record: dict[str, Any] = {"name": job.name, "log": paths["log"], "start": time.time()}
+    lock = os.open(paths["lock"], os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return {**record, "end": time.time(), "returncode": BUSY}
+        cmd = [sys.executable, os.path.abspath(__file__), "--job", json.dumps(dataclasses.asdict(job)),
+               "--results", results, "--verbose", str(verbose)]
+        env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (ROOT, env.get("PYTHONPATH")) if p)
+        with open(paths["log"], "a") as log:
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT, pass_fds=(lock,),
+                                  preexec_fn=functools.partial(die_with_parent, os.getpid(), _libc()))
+        return {**record, "end": time.time(), "returncode": proc.returncode}
+    finally:
+        os.close(lock)
+
+
+def _report(record: dict[str, Any], n_done: int, total: int) -> None:
+    rc = record["returncode"]
+    status = {0: "done", BUSY: "SKIPPED (locked by a live process)"}.get(
+        rc, f"FAILED (rc {rc}, see {record['log']})")
+    print(f"[{time.strftime('%H:%M:%S')}] {status}: {record['name']} ({record['end'] - record['start']:.0f} s) -- "
+          f"{n_done}/{total}", flush=True)
+
+
+def run_jobs(jobs: Sequence[Job], results: str, workers: int | None = None, ray_address: str | None = None,
+             ray_cpus_per_job: float = 1.0, verbose: int = 1) -> list[dict[str, Any]]:
+    """Every job not yet done, on ``workers`` local processes or as Ray tasks; returns their records."""
+    def pending(job: Job) -> bool:
+        done = _finished_steps(job, job.paths(results))
+        return done is None or (job.spec.kind == "curriculum" and job.budget > done)  # (an extension)
+
+    todo = [job for job in jobs if pending(job)]
+    print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done", flush=True)
+    records: list[dict[str, Any]] = []
+    n_done = len(jobs) - len(todo)
+    if ray_address:
+        import ray
+
+        if not ray.is_initialized():
+            if ray_address == "local":
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=ray_address, log_to_driver=False)
+        # Scripts beside each other, not modules the workers can import: shipped by value.
+        ray.cloudpickle.register_pickle_by_value(sys.modules[launch.__module__])
+        ray.cloudpickle.register_pickle_by_value(sys.modules[Suite.__module__])
+        remote = ray.remote(num_cpus=ray_cpus_per_job)(launch)
+        refs = [remote.remote(job, results, verbose) for job in todo]
+        while refs:
+            ready, refs = ray.wait(refs, num_returns=1)
+            record = ray.get(ready[0])
+            n_done += record["returncode"] == 0
+            records.append(record)
+            _report(record, n_done, len(jobs))
+        return records
+    with ProcessPoolExecutor(max_workers=max(1, workers or os.cpu_count() or 1), initializer=die_with_parent,
+                             initargs=(os.getpid(), _libc())) as pool:
+        pending = {pool.submit(launch, job, results, verbose) for job in todo}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                record = future.result()
+                n_done += record["returncode"] == 0
+                records.append(record)
+                _report(record, n_done, len(jobs))
+    return records
+
+
+# -- summaries, plots, README ----------------------------------------------------------------------------------------
+def summarize(results: str, readme: str | None = None) -> None:
+    """Per area: ``summary.md`` (every finished job), ``aggregate.md/json`` (seed means and intervals), the plots;
+    with ``readme``, its results tables (between their markers) regenerated."""
+    import report
+
+    for area, metric in (("goalgan", "coverage"), ("goalgail", "success_rate")):
+        folder = os.path.join(results, area)
+        if os.path.isdir(folder):
+            report.write_area(folder, area, metric)
+    if readme:
+        report.write_readme(readme, results)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--suite", choices=sorted(SUITES))
+    parser.add_argument("--envs", nargs="+", help="subset of the suite's envs")
+    parser.add_argument("--methods", nargs="+", help="subset of the suite's methods")
+    parser.add_argument("--seeds", type=int, nargs="+", help="seeds (default: the suite's)")
+    parser.add_argument("--steps", type=int, help="env-step budget of every job (default: the suite's)")
+    parser.add_argument("--eval-every", type=int, help="env steps between evaluations (default: the suite's)")
+    parser.add_argument("--tag", default="", help="a variant: job names get <suite>-<tag>")
+    parser.add_argument("--overrides", default="",
+                        help='JSON of further overrides of the zoo entry ("learner", "curriculum", "wrapper", '
+                             '"coverage") or of the suite\'s "options", e.g. \'{"curriculum": {"label_source": '
+                             '"predictor"}}\' or \'{"options": {"n_eval": 10}}\'')
+    parser.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    parser.add_argument("--ray-address", help="Ray: 'auto', 'ray://host:10001', ... or 'local'")
+    parser.add_argument("--ray-cpus-per-job", type=float, default=1.0)
+    parser.add_argument("--results", default=RESULTS, help="results root (the jobs write to ROOT/<area>/)")
+    parser.add_argument("--list", action="store_true", help="list the suites, then exit")
+    parser.add_argument("--summary", action="store_true", help="only write the summaries and plots")
+    parser.add_argument("--readme", help="with --summary: regenerate this README's results tables")
+    parser.add_argument("--verbose", type=int, default=1)
+    parser.add_argument("--job", help=argparse.SUPPRESS)  # internal: one job, in this process
+    args = parser.parse_args(argv)
+    results = os.path.abspath(args.results)
+
+    if args.job:
+        run_one(Job(**json.loads(args.job)), results, args.verbose)
+        return 0
+    if args.list:
+        for suite in SUITES.values():
+            print(f"{suite.name} ({suite.kind}, {suite.metric}, {len(make_jobs(suite))} jobs): {suite.description}\n"
+                  f"  config zoo_configs/{suite.conf} (--algo {suite.algo}); envs {', '.join(suite.envs)}\n"
+                  f"  methods {', '.join(suite.methods)}; seeds {list(suite.seeds)}")
+        return 0
+    if args.summary:
+        summarize(results, args.readme)
+        return 0
+    if args.suite is None:
+        parser.error("--suite is required (or --list / --summary)")
+    if args.overrides:  # a bad JSON fails here, not in every job
+        try:
+            sections = json.loads(args.overrides)
+        except json.JSONDecodeError as exc:
+            parser.error(f"--overrides: not JSON ({exc})")
+        unknown = sorted(set(sections) - OVERRIDE_SECTIONS) if isinstance(sections, dict) else ["(not an object)"]
+        if unknown:
+            parser.error(f"--overrides: unknown sections {unknown}; use {sorted(OVERRIDE_SECTIONS)}")
+    jobs = make_jobs(SUITES[args.suite], args.envs, args.methods, args.seeds, args.steps, args.eval_every, args.tag,
+                     args.overrides)
+    records = run_jobs(jobs, results, args.workers, args.ray_address, args.ray_cpus_per_job, args.verbose)
+    failed = [r for r in records if r["returncode"] not in (0, BUSY)]
+    for record in failed:
+        print(f"FAILED: {record['name']} (log: {record['log']})", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,119 @@
+"""Every benchmark suite of the project: what runs, on which config, with which overrides. Run by ``run.py``.
+
+A suite names a ``zoo_configs/`` file (the single source of hyperparameters), the envs of its entries, the methods
+and seeds, the budget and the evaluation interval, plus the few overrides it makes to the YAML; each job's JSON
+records the zoo command that trains the same model (overrides as ``-params``). One job = suite x env x method x
+seed, written as ``results/<area>/<suite>__<env>__<method>__s<seed>.csv`` (``method,env,seed,env_steps,<metric>``)
+and ``.json``.
+
+Kinds of job:
+
+- ``curriculum``: a Goal GAN curriculum (or one of its baselines) around a learner, coverage of the feasible goal
+  grid (:func:`sb3_goalgan.experiments.curriculum.run_curriculum`); env steps count the curriculum's labelling;
+- ``goalgail``: goalGAIL or one of its baselines, deterministic success rate (:mod:`sb3_goalgan.experiments.goalgail`);
+- ``throughput``: env steps per second and peak memory of goalGAIL vs SB3's DDPG + HER, interleaved repeats in
+  one job (``throughput.py``);
+- ``zoo``: the job *is* a zoo run (``python -m sb3_goalgan.zoo train ...``) in rl-zoo3's folder layout, its rows read
+  from the run's ``coverage.csv`` / ``evaluations.npz`` / ``monitor.csv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from sb3_goalgan.goalgan import METHODS as CURRICULUM_METHODS
+
+
+@dataclasses.dataclass(frozen=True)
+class Suite:
+    """A benchmark suite.
+
+    :param name: the suite's name, the first part of its job names (``--tag`` variants append ``-<tag>``)
+    :param kind: ``curriculum``, ``goalgail``, ``throughput`` or ``zoo``
+    :param area: results folder under ``benchmarks/results/``
+    :param conf: the zoo config file (``zoo_configs/``)
+    :param algo: the zoo ``--algo`` of the config
+    :param envs: the envs (entries of ``conf``)
+    :param methods: curriculum methods, goalGAIL methods, or (``zoo``) method -> extra launcher arguments
+    :param seeds: the default seeds
+    :param steps: env-step budget per job (``None``: the entry's ``n_timesteps``)
+    :param eval_every: env steps between evaluations
+    :param overrides: ``learner`` / ``curriculum`` / ``wrapper`` / ``coverage`` kwargs replacing the entry's
+    :param method_overrides: per method, more overrides (e.g. the oracle's rollouts)
+    :param options: kind-specific settings (``goalgail``: demos kind and count, eval episodes, train envs)
+    :param description: one line for ``--list``
+    """
+
+    name: str
+    kind: str
+    area: str
+    conf: str
+    algo: str
+    envs: tuple[str, ...]
+    methods: tuple[str, ...] | dict[str, tuple[str, ...]]
+    seeds: tuple[int, ...] = (0, 1, 2)
+    steps: int | None = None
+    eval_every: int = 10_000
+    overrides: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    method_overrides: dict[str, dict[str, dict[str, Any]]] = dataclasses.field(default_factory=dict)
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
+    description: str = ""
+
+    @property
+    def metric(self) -> str:
+        return {"curriculum": "coverage", "goalgail": "success_rate"}.get(self.kind, self.options.get("metric", ""))
+
+
+POINT_MASS = tuple(f"sb3_goalgan/PointMass{n}D-v0" for n in range(2, 7))
+_GOALGAN = tuple(m for m in CURRICULUM_METHODS if m != "mega")
+# The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
+# other methods label from training episodes alone.
+_ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
+
+SUITES: dict[str, Suite] = {s.name: s for s in (
+    # -- Goal GAN (Florensa et al. 2018): coverage ------------------------------------------------------------------
+    Suite("pointmass", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", POINT_MASS, _GOALGAN,
+          steps=500_000, eval_every=50_000,
+          description="N-dim point mass (N = 2..6), TRPO: coverage of the feasible goals, Goal GAN vs baselines"),
+    Suite("umaze_trpo", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", ("PointMaze_UMaze-v3",), _GOALGAN,
+          steps=1_000_000, eval_every=100_000, method_overrides=_ORACLE,
+          description="U-maze, fixed start, TRPO (the paper's learner)"),
+    # Labels from the training episodes topped up with one rollout per goal: 20 goals per 10k steps get 1-3
+    # episodes each, so episode labels alone are 0, 1/2 or 1. The baselines label from episodes only either way.
+    Suite("umaze_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_UMaze-v3",),
+          ("goalgan", "uniform_feasible"), steps=150_000, eval_every=10_000,
+          overrides={"curriculum": dict(label_source="both", n_rollouts=1), "wrapper": dict(reward_type="env")},
+          description="U-maze, fixed start, SAC + HER with the maze's 0 / 1 reward"),
+    Suite("umaze_sac_neg", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_UMaze-v3",),
+          ("goalgan", "uniform_feasible", "uniform", "mega"), steps=150_000, eval_every=10_000,
+          overrides={"curriculum": dict(label_source="both", n_rollouts=1)},
+          description="U-maze, fixed start, SAC + HER with the -1 / 0 reward"),
+    # -- goalGAIL (Ding et al. 2019): success rate ------------------------------------------------------------------
+    Suite("expert", "goalgail", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4",),
+          ("goalgail", "her", "gail", "her_bc", "goalgail_sag", "goalgail_const", "goalgail_nodisc",
+           "goalgail_norelabel", "gail_const"), steps=200_000, eval_every=10_000,
+          options=dict(demos="expert", n_demos=20, n_eval=100, n_envs=1),
+          description="goalGAIL vs baselines, 20 scripted-expert demos (experiments 1 and 3 of the paper)"),
+    Suite("noisy", "goalgail", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4",),
+          ("goalgail", "her_bc"), steps=200_000, eval_every=10_000,
+          options=dict(demos="noisy", n_demos=20, n_eval=100, n_envs=1),
+          description="goalGAIL vs BC with 20 demos of a half-success expert (experiment 2)"),
+    # -- zoo runs: the job is the zoo command itself (rl-zoo3's folders, plots and enjoy read it) --------------------
+    Suite("tiny", "zoo", "zoo", "goalgan_trpo.yml", "trpo", ("sb3_goalgan/PointMass2D-v0",),
+          # The method goes into the callback override: the launcher refuses --goal-method beside a callback one.
+          {m: ("-params", "callback:" + repr([
+              {"sb3_goalgan.zoo.callbacks.GoalGANCallback": {"method": m}},
+              {"sb3_goalgan.zoo.callbacks.CoverageEvalCallback": {"eval_freq": 300, "n_rollouts": 1}}]))
+           for m in ("uniform", "uniform_feasible")}, seeds=(0,), steps=600, eval_every=300,
+          options=dict(metric="coverage", args=("--eval-episodes", "2", "-params", "n_steps:300", "batch_size:100")),
+          description="two zoo jobs of a few hundred steps (tests, smoke runs)"),
+    Suite("zoo_throughput", "zoo", "zoo", "goalgail.yml", "goalgail", ("FetchReach-v4",),
+          {"goalgail": ("-params", "mode:'goalgail'"), "her": ("-params", "mode:'her'")}, seeds=(0,),
+          steps=20_000, eval_every=-1, options=dict(metric="steps_per_second"),
+          description="learner env steps per second of zoo training runs, same budget per configuration"),
+    # -- speed and peak memory: GoalGAIL vs SB3's DDPG + HerReplayBuffer, one interleaved comparison per job ----------
+    Suite("throughput", "throughput", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4",),
+          ("goalgail_vs_ddpg",), seeds=(0,), steps=2000, options=dict(metric="steps_per_second", repeats=2, warmup=500),
+          description="env steps/s and peak RSS, GoalGAIL vs SB3 DDPG + HER, interleaved runs (throughput.py)"),
+)}

@@ -1,0 +1,134 @@
+"""A goalGAIL job (Ding et al., NeurIPS 2019): demonstrations, env, learner from a zoo entry, success rate curve.
+
+The learner's settings are the ``zoo_configs/goalgail.yml`` entry of the env (``normalize`` gives the
+``VecNormalize`` of observations, ``noise_type`` / ``noise_std`` the Gaussian action noise, ``train_freq`` /
+``gradient_steps`` the ratio of gradient steps to env steps); a method (``goalgail``, ``her``, ``gail``,
+``her_bc``, ...) is a set of GoalGAIL arguments on top (:data:`METHODS`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from sb3_goalgan.demos.dataset import Demonstrations
+from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
+from sb3_goalgan.demos.record import record_demonstrations
+from sb3_goalgan.experiments.config import ZooEntry
+from sb3_goalgan.goalgail import GoalGAIL
+
+#: method -> GoalGAIL arguments. ``her`` is GoalGAIL(mode="her"), which samples exactly like SB3's DDPG + HER.
+#: The ablations take one part away or hold it fixed: the discriminator reward's weight delta constant (as the
+#: original's stored runs), delta = 0 (demo rows in the batch, no discriminator reward), no expert relabelling.
+METHODS: dict[str, dict[str, Any]] = {
+    "goalgail": dict(mode="goalgail", disc_input="s_s_g"),
+    "goalgail_sag": dict(mode="goalgail", disc_input="s_a_g"),
+    "her": dict(mode="her"),
+    "gail": dict(mode="gail", disc_input="s_s_g"),
+    "her_bc": dict(mode="her_bc"),
+    "goalgail_const": dict(mode="goalgail", disc_input="s_s_g", gail_weight_schedule="constant"),
+    "goalgail_nodisc": dict(mode="goalgail", disc_input="s_s_g", gail_weight=0.0),
+    "goalgail_norelabel": dict(mode="goalgail", disc_input="s_s_g", demo_relabel_prob=0.0),
+    "gail_const": dict(mode="gail", disc_input="s_s_g", gail_weight_schedule="constant"),
+}
+DEMO_KINDS = ("expert", "noisy")
+#: GoalGAIL settings copied into each job's JSON.
+GOALGAIL_LOGGED = ("demo_batch_size", "demo_relabel_prob", "n_disc_updates", "disc_train_freq", "gail_reward_kind",
+                   "gail_reward_scale", "gail_reward_combine", "gail_weight", "gail_weight_schedule",
+                   "gail_weight_decay", "anneal_every", "bc_weight", "bc_q_filter", "disc_grad_penalty")
+#: Entry keys that are GoalGAIL's or the buffer's, not the DDPG learner's.
+_NOT_DDPG = ("mode", "replay_buffer_class", "replay_buffer_kwargs", "demo_batch_size", "gail_weight",
+             "gail_weight_decay", "anneal_every")
+
+
+def make_demos(kind: str, n_episodes: int, seed: int, env_id: str,
+               n_check: int = 100) -> tuple[Demonstrations, dict[str, Any]]:
+    """``n_episodes`` demos of the scripted expert (``"expert"``) or of the half-success one (``"noisy"``).
+
+    The recording seed is ``10_000 + seed`` (never a training or eval seed). Returns the demos and a record of
+    how they were made, with the expert's success over the demos and over ``n_check`` further episodes.
+    """
+    if kind not in DEMO_KINDS:
+        raise ValueError(f"unknown demo kind {kind!r}; choose one of {DEMO_KINDS}")
+    family = env_id.split("-")[0]
+    if kind == "noisy" and family not in HALF_SUCCESS_PERTURBATION:
+        raise ValueError(f"no half-success perturbation of the {family} expert; there are "
+                         f"{sorted(HALF_SUCCESS_PERTURBATION)}")
+    noise = dict(HALF_SUCCESS_PERTURBATION[family]) if kind == "noisy" else {}
+    record_seed = 10_000 + seed
+    demos = record_demonstrations(env_id, n_episodes, seed=record_seed, **noise)
+    check = record_demonstrations(env_id, n_check, seed=20_000 + seed, **noise) if n_check else None
+    info = dict(
+        kind=kind,
+        n_episodes=n_episodes,
+        record_seed=record_seed,
+        perturbation=noise,
+        expert_success_demos=float(np.mean(demos.success)) if demos.success is not None else None,
+        expert_success_check=float(np.mean(check.success)) if check is not None and check.success is not None else None,
+        n_check_episodes=n_check,
+        demo_transitions=int(demos.n_transitions),
+        demo_bytes=int(sum(a.nbytes for a in (demos.observation, demos.achieved_goal, demos.desired_goal))
+                       + (demos.actions.nbytes if demos.actions is not None else 0)),
+    )
+    return demos, info
+
+
+def make_env(entry: ZooEntry, n_envs: int, seed: int, normalize: bool = True, training: bool = True) -> VecEnv:
+    """``n_envs`` copies of the entry's env, in ``VecNormalize`` with the entry's ``normalize`` kwargs if it has
+    them (and ``normalize``); an eval env (``training=False``) keeps its statistics fixed, copied from the
+    training env at each evaluation."""
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    venv = make_vec_env(entry.env_id, n_envs=n_envs, seed=seed, env_kwargs=entry.env_kwargs())
+    norm = entry.normalize_kwargs()
+    if normalize and norm is not None:
+        if not training:
+            norm = {k: v for k, v in norm.items() if k != "gamma"}
+        venv = VecNormalize(venv, training=training, **norm)
+    return venv
+
+
+def learner_kwargs(entry: ZooEntry, n_envs: int, seed: int) -> dict[str, Any]:
+    """The entry's DDPG kwargs, ``train_freq`` divided by ``n_envs`` (a "step" of SB3's ``train_freq`` is one step
+    of each env, so the gradient steps per env step stay the entry's), ``seed``, CPU (the action noise needs the
+    env: :func:`make_model`)."""
+    kwargs = {k: v for k, v in entry.learner_kwargs().items() if k not in _NOT_DDPG}
+    if "train_freq" in kwargs:
+        freq = kwargs["train_freq"]
+        freq, unit = (freq, "step") if isinstance(freq, int) else tuple(freq)
+        if unit == "step":
+            if freq % n_envs:
+                raise ValueError(f"n_envs={n_envs} must divide the entry's train_freq {freq}")
+            kwargs["train_freq"] = (freq // n_envs, "step")
+    return dict(kwargs, seed=seed, device="cpu")
+
+
+def make_model(entry: ZooEntry, method: str, venv: VecEnv, demos: Demonstrations | None, seed: int,
+               n_envs: int = 1, algo_kwargs: dict[str, Any] | None = None) -> GoalGAIL:
+    """The GoalGAIL learner of ``method`` on ``venv`` with the entry's settings (``algo_kwargs`` override them)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown goalGAIL method {method!r}; choose one of {sorted(METHODS)}")
+    kwargs = learner_kwargs(entry, n_envs, seed)
+    std = entry.action_noise_std()
+    if std is not None:
+        n_actions = int(np.prod(venv.action_space.shape))
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
+    kwargs.update(algo_kwargs or {})
+    hp = entry.learner_kwargs()
+    method_kwargs = dict(METHODS[method])
+    buffer_kwargs = {k: v for k, v in dict(hp.get("replay_buffer_kwargs") or {}).items() if k != "demonstrations"}
+    if method_kwargs["mode"] == "gail":  # no agent HER relabelling: the buffer's own defaults
+        buffer_kwargs = {k: v for k, v in buffer_kwargs.items()
+                         if k not in ("n_sampled_goal", "goal_selection_strategy")}
+    # The entry's goalGAIL settings, then the method's (an ablation replaces one of them).
+    goalgail = {k: hp[k] for k in ("demo_batch_size", "gail_weight", "gail_weight_decay", "anneal_every") if k in hp}
+    goalgail.update(method_kwargs)
+    return GoalGAIL(entry.hyperparams.get("policy", "MultiInputPolicy"), venv,
+                    demonstrations=None if method == "her" else demos, replay_buffer_kwargs=buffer_kwargs,
+                    **{**goalgail, **kwargs})

@@ -1,0 +1,158 @@
+"""Hyperparameters in one place: every benchmark job takes its settings from a zoo YAML entry plus visible
+overrides, and the zoo command recorded in its JSON builds the same learner, wrapper and curriculum."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import os
+import shlex
+import sys
+
+import pytest
+
+from sb3_goalgan.experiments.config import ZooEntry, zoo_command
+from sb3_goalgan.experiments.curriculum import run_kwargs_from_entry
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+import run as runner  # noqa: E402  (benchmarks/run.py)
+from suites import SUITES  # noqa: E402
+
+# One job per curriculum suite (the oracle: a method override) and one goalGAIL job.
+JOBS = [("pointmass", "sb3_goalgan/PointMass4D-v0", "goalgan"), ("umaze_trpo", "PointMaze_UMaze-v3", "oracle"),
+        ("umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan"), ("umaze_sac", "PointMaze_UMaze-v3", "uniform_feasible")]
+
+
+def test_literal_strings_are_values_and_nothing_runs():
+    entry = ZooEntry("x.yml", "E", {"policy_kwargs": "dict(net_arch=[64, 64])", "n_steps": 10,
+                                    "replay_buffer_kwargs": "dict(n_sampled_goal=4, goal_selection_strategy='future')",
+                                    "other": "__import__('os').getcwd()"})
+    kwargs = entry.learner_kwargs()
+    assert kwargs["policy_kwargs"] == {"net_arch": [64, 64]} and kwargs["n_steps"] == 10
+    assert kwargs["replay_buffer_kwargs"] == {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+    assert kwargs["other"] == "__import__('os').getcwd()"  # left a string, never evaluated
+
+
+def test_missing_entry_and_file_are_named():
+    with pytest.raises(FileNotFoundError, match="nope.yml"):
+        ZooEntry.load("nope.yml", "FetchReach-v4")
+    with pytest.raises(KeyError, match="NoSuchEnv-v0"):
+        ZooEntry.load("goalgail.yml", "NoSuchEnv-v0")
+    entry = ZooEntry.load("goalgail.yml", "FetchReach-v4")
+    with pytest.raises(KeyError, match="GoalGANCallback"):
+        entry.override(curriculum={"n_goals": 3})
+
+
+def test_yaml_holds_the_benchmark_settings():
+    """The settings the results were measured with are the YAML's own, not the suite's (issue #17's drift)."""
+    point = ZooEntry.load("goalgan_trpo.yml", "sb3_goalgan/PointMass2D-v0").curriculum_kwargs()
+    maze = ZooEntry.load("goalgan_trpo.yml", "PointMaze_UMaze-v3").curriculum_kwargs()
+    assert point["goal_noise_std"] == 0.1 and maze["goal_noise_std"] == 0.15
+    pnp = ZooEntry.load("goalgail.yml", "FetchPickAndPlace-v4")
+    assert pnp.normalize_kwargs() == {"norm_obs": True, "norm_reward": False, "clip_obs": 5.0, "gamma": 0.98}
+    kwargs = pnp.learner_kwargs()
+    assert (kwargs["train_freq"], kwargs["gradient_steps"]) == ([100, "step"], 40)  # 0.4 gradient steps per step
+    for name, suite in SUITES.items():  # suites override only what they say, never the learner's core settings
+        assert set(suite.overrides) <= {"curriculum", "wrapper", "coverage", "learner"}, name
+        assert not suite.overrides.get("learner"), name
+
+
+def _params(command: str) -> tuple[list[str], dict]:
+    """The zoo command's arguments and its ``-params`` as rl-zoo3 parses them (``key:value``, value evaluated)."""
+    args = shlex.split(command)
+    assert args[:4] == ["python", "-m", "sb3_goalgan.zoo", "train"]
+    params = {}
+    if "-params" in args:
+        i = args.index("-params")
+        for item in args[i + 1:]:
+            key, value = item.split(":", 1)
+            params[key] = ast.literal_eval(value)
+        args = args[:i]
+    return args, params
+
+
+@pytest.mark.parametrize(("suite", "env", "method"), JOBS)
+def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, tmp_path, monkeypatch):
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from sb3_goalgan.zoo import launcher
+
+    job = runner.Job(suite, env, method, 0)
+    entry = runner._entry(job)
+    kwargs = run_kwargs_from_entry(entry, SUITES[suite].algo)
+    command = zoo_command(SUITES[suite].algo, entry, 0, job.budget)
+    args, params = _params(command)
+    assert args[args.index("--algo") + 1] == SUITES[suite].algo and args[args.index("-n") + 1] == str(job.budget)
+    conf = os.path.join(ROOT, args[args.index("-conf") + 1])
+
+    launcher.register()
+    monkeypatch.chdir(tmp_path)
+    if "buffer_size" not in params and SUITES[suite].algo == "sac":
+        params["buffer_size"] = 1000  # memory only: not a setting the comparison below looks at
+    manager = ExperimentManager(argparse.Namespace(), SUITES[suite].algo, env, str(tmp_path / "logs"), eval_freq=-1,
+                                hyperparams=params, config=conf, seed=0, verbose=0)
+    model, _ = manager.setup_experiment()
+    try:
+        learner = kwargs["learner_kwargs"]
+        for key, value in learner.items():
+            if key in ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"):
+                continue
+            assert getattr(model, key) == value, key
+        assert model.policy_kwargs["net_arch"] == learner["policy_kwargs"]["net_arch"]
+        if "replay_buffer_kwargs" in learner:
+            assert type(model.replay_buffer).__name__ == "HerReplayBuffer"
+            assert model.replay_buffer.n_sampled_goal == learner["replay_buffer_kwargs"]["n_sampled_goal"]
+        wrapper = model.env.envs[0]
+        while type(wrapper).__name__ != "GoalCurriculumWrapper":
+            wrapper = wrapper.env
+        assert wrapper.reward_type == kwargs["reward_type"]
+        curriculum = next(c for c in manager.callbacks if type(c).__name__ == "GoalGANCallback")
+        assert curriculum.method == method == kwargs["method"]
+        for key, value in kwargs["callback_kwargs"].items():
+            assert getattr(curriculum, key) == value, key
+        coverage = next(c for c in manager.callbacks if type(c).__name__ == "CoverageEvalCallback")
+        assert coverage.eval_freq == SUITES[suite].eval_every and coverage.n_rollouts == kwargs["n_eval_rollouts"]
+    finally:
+        model.env.close()
+
+
+@pytest.mark.parametrize("method", ["goalgail", "goalgail_nodisc"])
+def test_zoo_command_builds_the_goalgail_jobs_learner(method, tmp_path, monkeypatch):
+    from rl_zoo3.exp_manager import ExperimentManager
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_goalgan.demos.record import record_demonstrations
+    from sb3_goalgan.experiments import goalgail as gg
+    from sb3_goalgan.zoo import launcher
+
+    job = runner.Job("expert", "FetchPickAndPlace-v4", method, 0)
+    entry = runner._entry(job).override(learner={"buffer_size": 1000})
+    args, params = _params(zoo_command("goalgail", entry, 0, job.budget,
+                                       params=tuple(f"{k}:{v!r}" for k, v in gg.METHODS[method].items())))
+    launcher.register()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(launcher, "_demo_episodes", 1)
+    manager = ExperimentManager(argparse.Namespace(), "goalgail", job.env, str(tmp_path / "logs"), eval_freq=-1,
+                                hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]), seed=0,
+                                verbose=0)
+    zoo_model, _ = manager.setup_experiment()
+    venv = gg.make_env(entry, 1, seed=0)
+    ours = gg.make_model(entry, method, venv, record_demonstrations(job.env, 1, seed=0), seed=0)
+    try:
+        for model in (zoo_model, ours):
+            assert isinstance(model.get_env(), VecNormalize) and model.get_env().clip_obs == 5.0
+            assert not model.get_env().norm_reward
+        assert zoo_model.lr_schedule(1.0) == ours.lr_schedule(1.0) == 1e-3  # rl-zoo3 wraps it in its own schedule
+        for key in ("buffer_size", "batch_size", "learning_starts", "gamma", "tau", "gradient_steps",
+                    "mode", "demo_batch_size", "gail_weight", "gail_weight_schedule", "gail_weight_decay",
+                    "anneal_every", "demo_relabel_prob", "disc_input"):
+            assert getattr(zoo_model, key) == getattr(ours, key), key
+        assert (zoo_model.train_freq.frequency, zoo_model.train_freq.unit.value) == (100, "step")
+        assert ours.train_freq == zoo_model.train_freq
+        assert zoo_model.policy_kwargs["net_arch"] == ours.policy_kwargs["net_arch"] == [256, 256, 256]
+        assert float(zoo_model.action_noise._sigma[0]) == float(ours.action_noise._sigma[0]) == 0.2
+        assert zoo_model.replay_buffer.n_sampled_goal == ours.replay_buffer.n_sampled_goal == 4
+    finally:
+        zoo_model.env.close()
+        venv.close()
