@@ -403,11 +403,9 @@ def supported_envs() -> list[str]:
     return sorted(_ID_PREFIXES)
 
 
-#: Perturbations of :func:`make_expert` measured to give a success rate of about 0.5, for benchmarks
-#: that need a sub-optimal expert. FetchPickAndPlace-v4 with ``noise_std=0.35``: 0.48 over 200
-#: episodes (``record_demonstrations(..., n_episodes=100, noise_std=0.35, seed=s)`` for s = 0, 1;
-#: 0.34 gives 0.555, 0.36 gives 0.42 — the success falls steeply with the noise, since a noisy
-#: gripper command drops the block). ``epsilon`` alone is flatter but noisier: 0.2 gives about 0.5.
+#: Perturbations of :func:`make_expert` chosen for a success rate of about 0.5, for benchmarks that need a
+#: sub-optimal expert (the calibration runs: benchmarks/results/goalgail/README.md, "Notes moved from
+#: docstrings"). The success falls steeply with ``noise_std``, since a noisy gripper command drops the block.
 HALF_SUCCESS_PERTURBATION: dict[str, dict[str, float]] = {
     "FetchPickAndPlace": {"noise_std": 0.35},
 }

@@ -10,8 +10,7 @@ benchmark tests): the point is *position controlled*. The action ``a`` in ``[-1,
 normalised range) is a displacement of ``max_step * a`` (default ``|dx_i| <= 0.2`` per step), and the new
 position is clipped to the feasible slab: the point slides along the slab's faces, as the paper's point mass
 is confined to it. Without velocity the observation is just the position, the optimal policy is a straight
-line, and a step is a handful of numpy ops (well above 20k steps/s), so coverage over all grid goals can be
-computed in one batch.
+line, and a step is a handful of numpy ops, so coverage over all grid goals can be computed in one batch.
 
 Horizon: the farthest feasible goal from the start (the origin) is 5 away along dim 1, i.e. at least
 ``5 / 0.2 = 25`` steps. The registered ids use ``max_episode_steps=100``: a 4x slack that leaves room for
