@@ -191,7 +191,7 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
     )
     model, history = loop.model, [(r["env_steps"], r["success_rate"]) for r in loop.rows]
     final = history[-1][1]
-    learner = {k: v for k, v in gg.learner_kwargs(entry, n_envs, job.seed).items()}
+    learner = gg.learner_kwargs(entry, n_envs, job.seed)
     summary = dict(
         experiment=options["demos"], suite=job.suite, tag=job.tag, env=job.env, method=job.method, seed=job.seed,
         **gg.METHODS[job.method], env_steps=int(model.num_timesteps), final_success_rate=final,
