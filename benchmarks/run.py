@@ -174,7 +174,6 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
     from sb3_goalgan.experiments.config import zoo_command
     from sb3_goalgan.experiments.evaluation import SuccessEvaluator
     from sb3_goalgan.experiments.loop import run_resumable
-    from sb3_goalgan.goalgail import GoalGAIL
 
     entry, options = _entry(job), job.options
     n_envs = int(options.get("n_envs", 1))
@@ -183,8 +182,9 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
     evaluator = SuccessEvaluator(gg.make_env(entry, 10, 1_000_000 + job.seed, training=False),
                                  int(options["n_eval"]))
     loop = run_resumable(
-        make_model=lambda env: gg.make_model(entry, job.method, env, demos, job.seed, n_envs=n_envs),
-        model_class=GoalGAIL, venv=venv, evaluator=evaluator,
+        make_model=lambda env: gg.make_model(entry, job.method, env, demos, job.seed, n_envs=n_envs,
+                                             algo=job.spec.algo),
+        model_class=gg.learner_class(job.method, job.spec.algo), venv=venv, evaluator=evaluator,
         key={"method": job.method, "env": job.env, "seed": job.seed}, total_env_steps=job.budget,
         eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"], checkpoint_dir=paths["checkpoint"],
         verbose=verbose,
@@ -201,7 +201,7 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
         eval_every=job.eval_every or job.spec.eval_every,
         learner=dict(learner, action_noise_std=entry.action_noise_std(),
                      her=entry.learner_kwargs().get("replay_buffer_kwargs")),
-        goalgail=None if job.method == "her" else {key: getattr(model, key) for key in gg.GOALGAIL_LOGGED},
+        goalgail=None if model.mode == "her" else {key: getattr(model, key) for key in gg.GOALGAIL_LOGGED},
         elapsed_seconds=loop.wall_seconds, learn_seconds=loop.learn_seconds, eval_seconds=loop.eval_seconds,
         train_env_steps_per_second=model.num_timesteps / max(loop.learn_seconds, 1e-9),
         resumed_from_checkpoint=loop.resumed, threads=th.get_num_threads(),

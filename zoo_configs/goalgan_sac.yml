@@ -78,10 +78,21 @@ PointMaze_UMaze-v3: &maze
         n_rollouts: 1
         adapter_kwargs: *maze_adapter
 
+# The larger mazes and the Ant keep the env's own horizon (Gymnasium-Robotics' registered max_episode_steps; the
+# scripted maze expert needs up to ~200 steps to the far end of the medium maze and ~320 in the large one).
 PointMaze_Medium-v3:
   <<: *maze
   n_timesteps: !!float 3e5
+  env_kwargs: {continuing_task: False, max_episode_steps: 600}
 
-AntMaze_UMaze-v5:
+PointMaze_Large-v3:
   <<: *maze
   n_timesteps: !!float 1e6
+  env_kwargs: {continuing_task: False, max_episode_steps: 800}
+
+AntMaze_UMaze-v5: &antmaze
+  <<: *maze
+  n_timesteps: !!float 1e6
+  env_kwargs: {continuing_task: False, max_episode_steps: 700}
+
+AntMaze_Open-v5: *antmaze

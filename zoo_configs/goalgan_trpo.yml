@@ -88,13 +88,21 @@ PointMaze_UMaze-v3: &maze
         n_rollouts: 1
         adapter_kwargs: *maze_adapter
 
+# The medium maze (the paper's multi-path maze) and the Ant keep the env's own horizon, 600 and 700 steps (the
+# scripted maze expert needs up to ~200 steps to the medium maze's far end).
 PointMaze_Medium-v3:
   <<: *maze
   n_timesteps: !!float 2e6
+  env_kwargs:
+    <<: *maze_env
+    max_episode_steps: 600
 
 AntMaze_UMaze-v5:
   <<: *maze
   n_timesteps: !!float 5e6
+  env_kwargs:
+    <<: *maze_env
+    max_episode_steps: 700
   n_steps: 50000
   batch_size: 5000
   policy_kwargs: "dict(net_arch=[128, 128])"

@@ -19,7 +19,7 @@ from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
 from sb3_goalgan.demos.record import record_demonstrations
 from sb3_goalgan.experiments.config import ZooEntry
-from sb3_goalgan.goalgail import GoalGAIL
+from sb3_goalgan.goalgail import ALGOS, GoalGAILMixin
 
 #: method -> GoalGAIL arguments. ``her`` is GoalGAIL(mode="her"), which samples exactly like SB3's DDPG + HER.
 #: The ablations take one part away or hold it fixed: the discriminator reward's weight delta constant (as the
@@ -34,14 +34,19 @@ METHODS: dict[str, dict[str, Any]] = {
     "goalgail_nodisc": dict(mode="goalgail", disc_input="s_s_g", gail_weight=0.0),
     "goalgail_norelabel": dict(mode="goalgail", disc_input="s_s_g", demo_relabel_prob=0.0),
     "gail_const": dict(mode="gail", disc_input="s_s_g", gail_weight_schedule="constant"),
+    # On sb3-contrib's TQC (zoo algo goalgail_tqc): goalGAIL, and TQC + HER (mode "her" samples as SB3's HER).
+    "goalgail_tqc": dict(mode="goalgail", disc_input="s_s_g"),
+    "tqc_her": dict(mode="her"),
 }
+#: The learner (zoo ``--algo``, :data:`sb3_goalgan.goalgail.ALGOS`) of every method not on DDPG's ``goalgail``.
+METHOD_ALGOS: dict[str, str] = {"goalgail_tqc": "goalgail_tqc", "tqc_her": "goalgail_tqc"}
 DEMO_KINDS = ("expert", "noisy")
 #: GoalGAIL settings copied into each job's JSON.
 GOALGAIL_LOGGED = ("demo_batch_size", "demo_relabel_prob", "n_disc_updates", "disc_train_freq", "gail_reward_kind",
                    "gail_reward_scale", "gail_reward_combine", "gail_weight", "gail_weight_schedule",
                    "gail_weight_decay", "anneal_every", "bc_weight", "bc_q_filter", "disc_grad_penalty")
-#: Entry keys that are GoalGAIL's or the buffer's, not the DDPG learner's.
-_NOT_DDPG = ("mode", "replay_buffer_class", "replay_buffer_kwargs", "demo_batch_size", "gail_weight",
+#: Entry keys that are GoalGAIL's or the buffer's, not the learner's.
+_NOT_LEARNER = ("mode", "replay_buffer_class", "replay_buffer_kwargs", "demo_batch_size", "gail_weight",
              "gail_weight_decay", "anneal_every")
 
 
@@ -95,10 +100,10 @@ def make_env(entry: ZooEntry, n_envs: int, seed: int, normalize: bool = True, tr
 
 
 def learner_kwargs(entry: ZooEntry, n_envs: int, seed: int) -> dict[str, Any]:
-    """The entry's DDPG kwargs, ``train_freq`` divided by ``n_envs`` (a "step" of SB3's ``train_freq`` is one step
+    """The entry's learner kwargs, ``train_freq`` divided by ``n_envs`` (a "step" of SB3's ``train_freq`` is one step
     of each env, so the gradient steps per env step stay the entry's), ``seed``, CPU (the action noise needs the
     env: :func:`make_model`)."""
-    kwargs = {k: v for k, v in entry.learner_kwargs().items() if k not in _NOT_DDPG}
+    kwargs = {k: v for k, v in entry.learner_kwargs().items() if k not in _NOT_LEARNER}
     if "train_freq" in kwargs:
         freq = kwargs["train_freq"]
         freq, unit = (freq, "step") if isinstance(freq, int) else tuple(freq)
@@ -109,11 +114,24 @@ def learner_kwargs(entry: ZooEntry, n_envs: int, seed: int) -> dict[str, Any]:
     return dict(kwargs, seed=seed, device="cpu")
 
 
-def make_model(entry: ZooEntry, method: str, venv: VecEnv, demos: Demonstrations | None, seed: int,
-               n_envs: int = 1, algo_kwargs: dict[str, Any] | None = None) -> GoalGAIL:
-    """The GoalGAIL learner of ``method`` on ``venv`` with the entry's settings (``algo_kwargs`` override them)."""
+def learner_class(method: str, algo: str = "goalgail") -> type[GoalGAILMixin]:
+    """The goalGAIL learner class of ``method`` for a job of the zoo algo ``algo`` (ValueError if they disagree:
+    the entry's settings belong to the algo's config)."""
     if method not in METHODS:
         raise ValueError(f"unknown goalGAIL method {method!r}; choose one of {sorted(METHODS)}")
+    if algo not in ALGOS:
+        raise ValueError(f"unknown goalGAIL algo {algo!r}; choose one of {sorted(ALGOS)}")
+    wanted = METHOD_ALGOS.get(method, "goalgail")
+    if algo != wanted:
+        raise ValueError(f"method {method!r} runs on --algo {wanted}, not {algo}")
+    return ALGOS[algo]
+
+
+def make_model(entry: ZooEntry, method: str, venv: VecEnv, demos: Demonstrations | None, seed: int,
+               n_envs: int = 1, algo_kwargs: dict[str, Any] | None = None, algo: str = "goalgail") -> GoalGAILMixin:
+    """The goalGAIL learner of ``method`` (on the zoo algo ``algo``'s learner) on ``venv`` with the entry's
+    settings (``algo_kwargs`` override them)."""
+    cls = learner_class(method, algo)
     kwargs = learner_kwargs(entry, n_envs, seed)
     std = entry.action_noise_std()
     if std is not None:
@@ -129,6 +147,6 @@ def make_model(entry: ZooEntry, method: str, venv: VecEnv, demos: Demonstrations
     # The entry's goalGAIL settings, then the method's (an ablation replaces one of them).
     goalgail = {k: hp[k] for k in ("demo_batch_size", "gail_weight", "gail_weight_decay", "anneal_every") if k in hp}
     goalgail.update(method_kwargs)
-    return GoalGAIL(entry.hyperparams.get("policy", "MultiInputPolicy"), venv,
+    return cls(entry.hyperparams.get("policy", "MultiInputPolicy"), venv,
                     demonstrations=None if method == "her" else demos, replay_buffer_kwargs=buffer_kwargs,
                     **{**goalgail, **kwargs})

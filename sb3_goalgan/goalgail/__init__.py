@@ -9,10 +9,11 @@ from sb3_goalgan.goalgail.discriminator import (
     gail_reward,
     gradient_penalty,
 )
-from sb3_goalgan.goalgail.goalgail import LEARNERS, GoalGAIL, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
+from sb3_goalgan.goalgail.goalgail import ALGOS, LEARNERS, GoalGAIL, GoalGAILSAC, GoalGAILTD3, GoalGAILTQC
 from sb3_goalgan.goalgail.mixin import GoalGAILMixin
 
 __all__ = [
+    "ALGOS",
     "DemoHerReplayBuffer",
     "GoalDiscriminator",
     "GoalGAIL",

@@ -38,6 +38,7 @@ from stable_baselines3.td3.policies import MultiInputPolicy as TD3MultiInputPoli
 from sb3_goalgan.goalgail.mixin import DISCRIMINATOR_MEMBER, MODES, GoalGAILMixin
 
 __all__ = [
+    "ALGOS",
     "DISCRIMINATOR_MEMBER",
     "LEARNERS",
     "MODES",
@@ -100,5 +101,7 @@ class GoalGAILTQC(GoalGAILMixin, TQC):
         return self.critic(observations, actions).mean(dim=2).mean(dim=1, keepdim=True)
 
 
-#: The goalGAIL learners by the name of their SB3 learner (e.g. for a launcher's ``--algo``).
+#: The goalGAIL learners by the name of their SB3 learner.
 LEARNERS: dict[str, type[Any]] = {"ddpg": GoalGAIL, "td3": GoalGAILTD3, "sac": GoalGAILSAC, "tqc": GoalGAILTQC}
+#: The same by their rl-zoo3 ``--algo`` name: ``goalgail`` (DDPG, the paper's) and ``goalgail_<learner>``.
+ALGOS: dict[str, type[Any]] = {("goalgail" if k == "ddpg" else f"goalgail_{k}"): v for k, v in LEARNERS.items()}

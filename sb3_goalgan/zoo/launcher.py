@@ -100,19 +100,19 @@ def register() -> None:
     gymnasium_robotics = import_robotics_quietly()
     from rl_zoo3 import exp_manager, hyperparams_opt
     from rl_zoo3 import utils as zoo_utils
-    from rl_zoo3.utils import ALGOS
+    from rl_zoo3.utils import ALGOS as ZOO_ALGOS
 
     import sb3_goalgan.envs  # noqa: F401  (registers sb3_goalgan/PointMass*-v0)
-    from sb3_goalgan.goalgail import LEARNERS, DemoHerReplayBuffer
+    from sb3_goalgan.goalgail import ALGOS, DemoHerReplayBuffer
     from sb3_goalgan.zoo.hyperparams import convert_goalgail_params, sample_goalgail_params
     from sb3_goalgan.zoo.trial import CoverageTrialEvalCallback
 
     gym.register_envs(gymnasium_robotics)
-    for learner, algo_class in LEARNERS.items():
-        name = "goalgail" if learner == "ddpg" else f"goalgail_{learner}"
-        ALGOS.setdefault(name, algo_class)
+    for name, algo_class in ALGOS.items():
+        learner = name.removeprefix("goalgail").removeprefix("_") or "td3"  # DDPG's sampler is TD3's
+        ZOO_ALGOS.setdefault(name, algo_class)
         hyperparams_opt.HYPERPARAMS_SAMPLER.setdefault(
-            name, functools.partial(sample_goalgail_params, learner="td3" if learner == "ddpg" else learner))
+            name, functools.partial(sample_goalgail_params, learner=learner))
         hyperparams_opt.HYPERPARAMS_CONVERTER.setdefault(name, convert_goalgail_params)
     exp_manager.DemoHerReplayBuffer = DemoHerReplayBuffer  # for `replay_buffer_class: DemoHerReplayBuffer`
     exp_manager.TrialEvalCallback = CoverageTrialEvalCallback  # -optimize: coverage for curriculum configs

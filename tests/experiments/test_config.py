@@ -21,7 +21,9 @@ from suites import SUITES  # noqa: E402
 
 # One job per curriculum suite (the oracle: a method override) and one goalGAIL job.
 JOBS = [("pointmass", "sb3_goalgan/PointMass4D-v0", "goalgan"), ("umaze_trpo", "PointMaze_UMaze-v3", "oracle"),
-        ("umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan"), ("umaze_sac", "PointMaze_UMaze-v3", "uniform_feasible")]
+        ("umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan"), ("umaze_sac", "PointMaze_UMaze-v3", "uniform_feasible"),
+        ("medium_trpo", "PointMaze_Medium-v3", "uniform"), ("medium_sac", "PointMaze_Medium-v3", "goalgan"),
+        ("antumaze_sac", "AntMaze_UMaze-v5", "mega")]
 
 
 def test_literal_strings_are_values_and_nothing_runs():
@@ -56,6 +58,22 @@ def test_yaml_holds_the_benchmark_settings():
     for name, suite in SUITES.items():  # suites override only what they say, never the learner's core settings
         assert set(suite.overrides) <= {"curriculum", "wrapper", "coverage", "learner"}, name
         assert not suite.overrides.get("learner"), name
+
+
+def test_larger_suites_keep_the_envs_horizon_and_give_goalgan_alone_the_new_labels():
+    """The Goal GAN issue's suites: the mazes' registered horizons, and the success-model labels, stall push and
+    goal replay for Goal GAN only (a baseline that replayed old goals would no longer be the baseline)."""
+    for suite, env, horizon in [("medium_trpo", "PointMaze_Medium-v3", 600), ("medium_sac", "PointMaze_Medium-v3", 600),
+                                ("large_sac", "PointMaze_Large-v3", 800), ("antumaze_sac", "AntMaze_UMaze-v5", 700),
+                                ("antopen_sac", "AntMaze_Open-v5", 700)]:
+        for method in SUITES[suite].methods:
+            entry = runner._entry(runner.Job(suite, env, method, 0))
+            kwargs = run_kwargs_from_entry(entry, SUITES[suite].algo)
+            assert kwargs["env_kwargs"] == {"continuing_task": False, "max_episode_steps": horizon}, (suite, method)
+            callback = kwargs["callback_kwargs"]
+            new_labels = suite.endswith("_sac") and method == "goalgan"
+            assert (callback.get("label_source") == "predictor") == new_labels, (suite, method)
+            assert (callback.get("replay_old_fraction", 0.0) > 0) == new_labels, (suite, method)
 
 
 def _params(command: str) -> tuple[list[str], dict]:
@@ -117,8 +135,9 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
         model.env.close()
 
 
-@pytest.mark.parametrize("method", ["goalgail", "goalgail_nodisc"])
-def test_zoo_command_builds_the_goalgail_jobs_learner(method, tmp_path, monkeypatch):
+@pytest.mark.parametrize(("suite", "method"), [("expert", "goalgail"), ("expert", "goalgail_nodisc"),
+                                               ("expert_tqc", "goalgail_tqc")])
+def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, monkeypatch):
     from rl_zoo3.exp_manager import ExperimentManager
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -126,20 +145,22 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(method, tmp_path, monkeypa
     from sb3_goalgan.experiments import goalgail as gg
     from sb3_goalgan.zoo import launcher
 
-    job = runner.Job("expert", "FetchPickAndPlace-v4", method, 0)
+    job = runner.Job(suite, "FetchPickAndPlace-v4", method, 0)
+    algo = SUITES[suite].algo
     entry = runner._entry(job).override(learner={"buffer_size": 1000})
-    args, params = _params(zoo_command("goalgail", entry, 0, job.budget,
+    args, params = _params(zoo_command(algo, entry, 0, job.budget,
                                        params=tuple(f"{k}:{v!r}" for k, v in gg.METHODS[method].items())))
     launcher.register()
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(launcher, "_demo_episodes", 1)
-    manager = ExperimentManager(argparse.Namespace(), "goalgail", job.env, str(tmp_path / "logs"), eval_freq=-1,
+    manager = ExperimentManager(argparse.Namespace(), algo, job.env, str(tmp_path / "logs"), eval_freq=-1,
                                 hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]), seed=0,
                                 verbose=0)
     zoo_model, _ = manager.setup_experiment()
     venv = gg.make_env(entry, 1, seed=0)
-    ours = gg.make_model(entry, method, venv, record_demonstrations(job.env, 1, seed=0), seed=0)
+    ours = gg.make_model(entry, method, venv, record_demonstrations(job.env, 1, seed=0), seed=0, algo=algo)
     try:
+        assert type(zoo_model) is type(ours) is gg.ALGOS[algo]
         for model in (zoo_model, ours):
             assert isinstance(model.get_env(), VecNormalize) and model.get_env().clip_obs == 5.0
             assert not model.get_env().norm_reward
@@ -151,7 +172,12 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(method, tmp_path, monkeypa
         assert (zoo_model.train_freq.frequency, zoo_model.train_freq.unit.value) == (100, "step")
         assert ours.train_freq == zoo_model.train_freq
         assert zoo_model.policy_kwargs["net_arch"] == ours.policy_kwargs["net_arch"] == [256, 256, 256]
-        assert float(zoo_model.action_noise._sigma[0]) == float(ours.action_noise._sigma[0]) == 0.2
+        if algo == "goalgail":
+            assert float(zoo_model.action_noise._sigma[0]) == float(ours.action_noise._sigma[0]) == 0.2
+        else:  # TQC: a stochastic policy, rl-zoo3's gamma and critics
+            assert zoo_model.action_noise is ours.action_noise is None
+            assert zoo_model.gamma == 0.95
+            assert zoo_model.policy_kwargs["n_critics"] == ours.policy_kwargs["n_critics"] == 2
         assert zoo_model.replay_buffer.n_sampled_goal == ours.replay_buffer.n_sampled_goal == 4
     finally:
         zoo_model.env.close()

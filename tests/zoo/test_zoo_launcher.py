@@ -136,7 +136,8 @@ def _entries():
     for conf in sorted(glob.glob(os.path.join(CONFIGS, "*.yml"))):
         with open(conf) as f:
             config = yaml.safe_load(f)
-        algo = {"goalgail.yml": "goalgail"}.get(os.path.basename(conf), os.path.basename(conf).split("_")[-1][:-4])
+        name = os.path.basename(conf)[:-4]  # goalgail.yml / goalgail_<learner>.yml: the algo; goalgan_<algo>.yml
+        algo = name if name.startswith("goalgail") else name.split("_")[-1]
         for env in config:
             yield pytest.param(conf, algo, env, id=f"{os.path.basename(conf)}:{env}")
 
@@ -159,19 +160,22 @@ def test_every_entry_builds_its_model(conf, algo, env, tmp_path, monkeypatch):
     monkeypatch.setattr(launcher, "_demo_episodes", 1)
     from rl_zoo3.exp_manager import ExperimentManager
 
-    overrides = {"buffer_size": 1000} if algo in ("goalgail", "sac") else {}
+    overrides = {"buffer_size": 1000} if algo in ("goalgail", "goalgail_tqc", "sac") else {}
     manager = ExperimentManager(argparse.Namespace(), algo, env, str(tmp_path / "logs"), eval_freq=-1,
                                 hyperparams=overrides, config=conf, seed=0, verbose=0)
     model, _ = manager.setup_experiment()
     try:
-        assert type(model).__name__.lower() == {"goalgail": "goalgail", "trpo": "trpo", "sac": "sac"}[algo]
+        assert type(model).__name__.lower() == {"goalgail": "goalgail", "goalgail_tqc": "goalgailtqc", "trpo": "trpo",
+                                                "sac": "sac"}[algo]
         with open(conf) as f:
             entry = yaml.safe_load(f)[env]
+        # Mazes: the episode ends on success; the U-maze's calibrated 300 steps, the env's own horizon elsewhere.
+        horizon = {"PointMaze_UMaze-v3": 300, "PointMaze_Medium-v3": 600, "PointMaze_Large-v3": 800}.get(env, 700)
         if "Maze" in env:
-            assert entry["env_kwargs"] == {"continuing_task": False, "max_episode_steps": 300}
-            assert model.env.get_attr("spec")[0].max_episode_steps == 300
+            assert entry["env_kwargs"] == {"continuing_task": False, "max_episode_steps": horizon}
+            assert model.env.get_attr("spec")[0].max_episode_steps == horizon
             assert model.env.get_attr("unwrapped")[0].continuing_task is False
-        if algo != "goalgail":
+        if not algo.startswith("goalgail"):
             from sb3_goalgan.goalgan import GoalCurriculumWrapper
 
             assert model.env.env_is_wrapped(GoalCurriculumWrapper)[0]
@@ -180,7 +184,7 @@ def test_every_entry_builds_its_model(conf, algo, env, tmp_path, monkeypatch):
             coverage = next(c for c in manager.callbacks if type(c).__name__ == "CoverageEvalCallback")
             if "Maze" in env:
                 assert coverage.adapter.start_cell is not None
-                assert coverage.eval_env.spec.max_episode_steps == 300  # the YAML's env_kwargs reach it
+                assert coverage.eval_env.spec.max_episode_steps == horizon  # the YAML's env_kwargs reach it
         assert "info_keywords" in str(entry["monitor_kwargs"])
     finally:
         model.env.close()
