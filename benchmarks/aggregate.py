@@ -177,14 +177,17 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
 
     Each ``rows`` entry: ``title``, ``suite``, ``env`` (as in the CSV names), ``methods`` (the first is the one
     compared with each other), ``threshold``, ``command`` and optionally ``at`` (env steps; default: the last step
-    every seed of every method reached). A comparison is stated only where the 95% intervals separate.
+    every seed of every method reached). A method ``"<suite>/<method>"`` is read from another suite of the same
+    env (e.g. a ``--tag`` variant, ``"umaze_trpo-predictor/goalgan"``) and shown under that name. A comparison is
+    stated only where the 95% intervals separate.
     """
     lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold "
              "within them: mean [95% CI] (per seed; + not reached) | verdict (95% intervals) |",
              "|---|---|---|---|---|"]
     for row in rows:
-        found = [(m, groups[(row["suite"], row["env"], m)]) for m in row["methods"]
-                 if (row["suite"], row["env"], m) in groups]
+        keys = {m: tuple(m.split("/", 1)) if "/" in m else (row["suite"], m) for m in row["methods"]}
+        found = [(m, groups[(suite, row["env"], method)]) for m, (suite, method) in keys.items()
+                 if (suite, row["env"], method) in groups]
         if not found:
             continue
         at = row.get("at") or min(g.common_end for _, g in found)

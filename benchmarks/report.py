@@ -7,20 +7,24 @@
 from __future__ import annotations
 
 import glob
+import json
 import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from aggregate import aggregate, headline_table, load_groups
+from suites import PREDICTOR
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
 from sb3_goalgan.common.results import read_rows
 
 _RUN = "python benchmarks/run.py"
+_PREDICTOR_JSON = json.dumps(PREDICTOR)
 
-#: The README's Goal GAN result rows: every method at the same env steps, on the finished jobs.
-HEADLINES: list[dict[str, Any]] = [
+#: The README's result rows per area: every method at the same env steps, on the finished jobs (a row appears once
+#: a job of it has finished; a ``suite/method`` is a method of another suite, e.g. a ``--tag`` variant).
+_GOALGAN_HEADLINES: list[dict[str, Any]] = [
     *(dict(title=f"Point mass {n}-D, TRPO", suite="pointmass", env=f"sb3_goalgan_PointMass{n}D-v0",
            methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
            command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass{n}D-v0 --methods goalgan uniform "
@@ -33,8 +37,55 @@ HEADLINES: list[dict[str, Any]] = [
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible"], threshold=0.9,
          command=f"{_RUN} --suite umaze_sac_neg --methods goalgan uniform_feasible --seeds 0 1 2"),
+    # The Goal GAN issue's curriculum options (success-model labels, stall push, goal replay) as a --tag variant.
+    dict(title="U-maze, fixed start, TRPO: Goal GAN with success-model labels", suite="umaze_trpo",
+         env="PointMaze_UMaze-v3", methods=["umaze_trpo-predictor/goalgan", "goalgan", "uniform_feasible"],
+         threshold=0.95, command=f"{_RUN} --suite umaze_trpo --methods goalgan --seeds 0 1 2 --tag predictor "
+                                 f"--overrides '{_PREDICTOR_JSON}'"),
+    dict(title="Point mass 4-D, TRPO: Goal GAN with success-model labels", suite="pointmass",
+         env="sb3_goalgan_PointMass4D-v0", methods=["pointmass-predictor/goalgan", "goalgan", "oracle"],
+         threshold=0.95, command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
+                                 f"--seeds 0 1 2 --steps 600000 --tag predictor --overrides '{_PREDICTOR_JSON}'"),
+    dict(title="U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with success-model labels", suite="umaze_sac_neg",
+         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-predictor/goalgan", "goalgan", "uniform_feasible"],
+         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag predictor "
+                                f"--overrides '{_PREDICTOR_JSON}'"),
+    dict(title="Multi-path maze (PointMaze_Medium), TRPO", suite="medium_trpo", env="PointMaze_Medium-v3",
+         methods=["goalgan", "uniform", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.9,
+         command=f"{_RUN} --suite medium_trpo"),
+    *(dict(title=title, suite=suite, env=env, methods=["goalgan", "uniform", "uniform_feasible", "mega"],
+           threshold=0.9, command=f"{_RUN} --suite {suite}")
+      for title, suite, env in [("Multi-path maze, SAC + HER", "medium_sac", "PointMaze_Medium-v3"),
+                                ("Large maze, SAC + HER", "large_sac", "PointMaze_Large-v3"),
+                                ("Ant U-maze, SAC + HER", "antumaze_sac", "AntMaze_UMaze-v5")]),
+    dict(title="Ant in free space (AntMaze_Open), SAC + HER", suite="antopen_sac", env="AntMaze_Open-v5",
+         methods=["goalgan", "uniform"], threshold=0.9, command=f"{_RUN} --suite antopen_sac"),
+    *(dict(title=f"Point mass {n}-D, SAC + HER", suite="pointmass_sac", env=f"sb3_goalgan_PointMass{n}D-v0",
+           methods=["goalgan", "uniform"], threshold=0.95,
+           command=f"{_RUN} --suite pointmass_sac --envs sb3_goalgan/PointMass{n}D-v0") for n in (4, 6)),
 ]
-README_MARKERS = {"goalgan": ("<!-- goalgan-results:start -->", "<!-- goalgan-results:end -->")}
+_GOALGAIL_HEADLINES: list[dict[str, Any]] = [
+    dict(title="FetchPickAndPlace, 20 expert demos, DDPG", suite="expert", env="FetchPickAndPlace-v4",
+         methods=["goalgail", "her", "her_bc", "gail", "goalgail_sag"], threshold=0.8,
+         command=f"{_RUN} --suite expert --envs FetchPickAndPlace-v4 --methods goalgail her her_bc gail goalgail_sag"),
+    dict(title="FetchPickAndPlace ablations: what each part of goalGAIL buys", suite="expert",
+         env="FetchPickAndPlace-v4",
+         methods=["goalgail", "goalgail_const", "goalgail_nodisc", "goalgail_norelabel", "gail_const"],
+         threshold=0.8, command=f"{_RUN} --suite expert --envs FetchPickAndPlace-v4 --methods goalgail "
+                                "goalgail_const goalgail_nodisc goalgail_norelabel gail_const"),
+    dict(title="FetchPickAndPlace, 20 demos of a half-success expert", suite="noisy", env="FetchPickAndPlace-v4",
+         methods=["goalgail", "her_bc"], threshold=0.8, command=f"{_RUN} --suite noisy"),
+    dict(title="FetchPickAndPlace, 20 expert demos, TQC", suite="expert_tqc", env="FetchPickAndPlace-v4",
+         methods=["goalgail_tqc", "tqc_her"], threshold=0.8, command=f"{_RUN} --suite expert_tqc"),
+    dict(title="FetchPush, 20 expert demos, DDPG", suite="expert", env="FetchPush-v4",
+         methods=["goalgail", "her", "her_bc"], threshold=0.8,
+         command=f"{_RUN} --suite expert --envs FetchPush-v4 --methods goalgail her her_bc --seeds 0 1"),
+]
+#: Per area: the metric, the rows, and the README markers they go between.
+HEADLINES: dict[str, tuple[str, list[dict[str, Any]]]] = {
+    "goalgan": ("coverage", _GOALGAN_HEADLINES), "goalgail": ("success_rate", _GOALGAIL_HEADLINES)}
+README_MARKERS = {"goalgan": ("<!-- goalgan-results:start -->", "<!-- goalgan-results:end -->"),
+                  "goalgail": ("<!-- goalgail-results:start -->", "<!-- goalgail-results:end -->")}
 
 #: Paper reference points (Florensa et al. 2018): N-dim point mass coverage after 100 outer iterations.
 PAPER_POINTMASS = {
@@ -122,10 +173,11 @@ def write_area(folder: str, area: str, metric: str) -> None:
     print(f"{folder}: summary.md, aggregate.md/json, {len(plots)} plots")
 
 
-def write_readme(readme: str, results: str, areas: Sequence[str] = ("goalgan",)) -> None:
+def write_readme(readme: str, results: str, areas: Sequence[str] = ("goalgan", "goalgail")) -> None:
     """The README's results rows (between the area's markers) regenerated from the finished jobs."""
     for area in areas:
-        groups = load_groups(os.path.join(results, area), "coverage", finished_only=True)
-        if not replace_marked_block(readme, *README_MARKERS[area], headline_table(groups, HEADLINES)):
+        metric, rows = HEADLINES[area]
+        groups = load_groups(os.path.join(results, area), metric, finished_only=True)
+        if not replace_marked_block(readme, *README_MARKERS[area], headline_table(groups, rows, metric)):
             raise SystemExit(f"{readme} has no {' / '.join(README_MARKERS[area])} markers")
         print(f"wrote the {area} results rows of {readme}")

@@ -73,8 +73,8 @@ _ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
 # Goal GAN with the Goal GAN issue's curriculum options, for the larger SAC + HER suites: labels from the success
 # model (free and graded where 20 goals per 10k steps get 0-2 attempts each), a stalled goal set pushed outward,
 # old goals replayed against forgetting. Goal GAN's only: the baselines keep the entry's settings.
-_PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
-                                 replay_old_fraction=0.2)}
+PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
+                                replay_old_fraction=0.2)}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
 
 SUITES: dict[str, Suite] = {s.name: s for s in (
@@ -101,21 +101,21 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           seeds=(0,), steps=2_000_000, eval_every=200_000, method_overrides=_ORACLE,
           description="multi-path maze (PointMaze_Medium), fixed start, TRPO (the paper's learner)"),
     Suite("medium_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Medium-v3",), _SAC_METHODS,
-          steps=300_000, eval_every=20_000, method_overrides={"goalgan": _PREDICTOR},
+          steps=300_000, eval_every=20_000, method_overrides={"goalgan": PREDICTOR},
           description="multi-path maze, fixed start, SAC + HER (-1 / 0), Goal GAN with success-model labels"),
     Suite("large_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Large-v3",), _SAC_METHODS,
-          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": _PREDICTOR},
+          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR},
           description="large maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antumaze_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_UMaze-v5",), _SAC_METHODS,
-          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": _PREDICTOR},
+          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR},
           description="Ant in the U-maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antopen_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_Open-v5",),
           ("goalgan", "uniform"), seeds=(0,), steps=1_000_000, eval_every=50_000,
-          method_overrides={"goalgan": _PREDICTOR}, description="Ant in free space (AntMaze_Open), SAC + HER (-1 / 0)"),
+          method_overrides={"goalgan": PREDICTOR}, description="Ant in free space (AntMaze_Open), SAC + HER (-1 / 0)"),
     # A record of how far HER alone gets on a small goal space (no target).
     Suite("pointmass_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac",
           ("sb3_goalgan/PointMass4D-v0", "sb3_goalgan/PointMass6D-v0"), ("goalgan", "uniform"), seeds=(0,),
-          steps=100_000, eval_every=10_000, method_overrides={"goalgan": _PREDICTOR},
+          steps=100_000, eval_every=10_000, method_overrides={"goalgan": PREDICTOR},
           description="N-dim point mass (N = 4, 6), SAC + HER (-1 / 0): Goal GAN vs uniform"),
     # -- goalGAIL (Ding et al. 2019): success rate ------------------------------------------------------------------
     Suite("expert", "goalgail", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4", "FetchPush-v4"),

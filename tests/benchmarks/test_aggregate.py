@@ -91,6 +91,15 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
     assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
     assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
+    # A method of another suite (a --tag variant) under its suite/method name, compared the same way.
+    for seed in range(3):
+        _write(tmp_path, "s-v", "goalgan", seed, [(0, 0.1), (1000, 0.2)])
+        (tmp_path / f"s-v__PointMaze_UMaze-v3__goalgan__s{seed}.json").write_text("{}")
+    groups = agg.load_groups(str(tmp_path), "coverage", finished_only=True)
+    row = agg.headline_table(groups, [dict(title="T", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
+                                           methods=["s-v/goalgan", "goalgan"], command="c")]).splitlines()[2]
+    assert "| s-v/goalgan 3, goalgan 3 |" in row and "s-v/goalgan 0.200 [" in row
+    assert "s-v/goalgan < goalgan" in row
 
 
 def test_steps_to_a_threshold_within_a_horizon(agg, tmp_path):

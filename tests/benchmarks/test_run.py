@@ -506,10 +506,11 @@ def test_summary_tables_plots_and_readme(bench, tmp_path):
     # A running job (a CSV without its JSON) is left out of every table.
     write_rows(os.path.join(goalgan, "umaze_sac_neg__PointMaze_UMaze-v3__uniform__s0.csv"),
                [dict(method="uniform", env="PointMaze_UMaze-v3", seed=0, env_steps=0, coverage=0.0)], "coverage")
-    _finished_job(str(results / "goalgail"), "expert", "FetchReach-v4", "goalgail", 0, "success_rate",
+    _finished_job(str(results / "goalgail"), "expert", "FetchPickAndPlace-v4", "goalgail", 0, "success_rate",
                   [(0, 0.0), (10_000, 0.5), (20_000, 0.9)], train_env_steps_per_second=100.0)
     readme = tmp_path / "README.md"
-    readme.write_text("# x\n\n<!-- goalgan-results:start -->\nold\n<!-- goalgan-results:end -->\n\nrest\n")
+    readme.write_text("# x\n\n<!-- goalgan-results:start -->\nold\n<!-- goalgan-results:end -->\n\n"
+                      "<!-- goalgail-results:start -->\nold\n<!-- goalgail-results:end -->\nrest\n")
 
     assert bench.main(["--summary", "--results", str(results), "--readme", str(readme)]) == 0
     table = open(os.path.join(goalgan, "summary.md")).read()
@@ -519,8 +520,9 @@ def test_summary_tables_plots_and_readme(bench, tmp_path):
         os.path.join(goalgan, "aggregate.json"))
     assert os.path.exists(os.path.join(goalgan, "umaze_sac_neg__PointMaze_UMaze-v3.png"))
     fetch = open(results / "goalgail" / "summary.md").read()
-    assert "| expert | FetchReach-v4 | goalgail | 0 | 20k | 0.900 |" in fetch and "| 100 |" in fetch
-    assert os.path.exists(results / "goalgail" / "expert__FetchReach-v4.png")
+    assert "| expert | FetchPickAndPlace-v4 | goalgail | 0 | 20k | 0.900 |" in fetch and "| 100 |" in fetch
+    assert os.path.exists(results / "goalgail" / "expert__FetchPickAndPlace-v4.png")
     text = readme.read_text()
     assert "\nold\n" not in text and "U-maze, fixed start, SAC + HER, -1 / 0 reward" in text and text.endswith("rest\n")
     assert "goalgan 3, uniform_feasible 3" in text
+    assert "| FetchPickAndPlace, 20 expert demos, DDPG at 20k" in text and "| goalgail 1 | goalgail 0.900 [-]" in text
