@@ -92,7 +92,8 @@ class Job:
         ckpt = os.path.join(area, "checkpoints")
         return {"csv": base + ".csv", "json": base + ".json", "checkpoint": os.path.join(ckpt, self.name),
                 "lock": os.path.join(ckpt, self.name + ".lock"), "log": os.path.join(ckpt, self.name + ".log"),
-                "zoo": os.path.join(ckpt, "zoo_runs", self.name)}
+                "zoo": os.path.join(ckpt, "zoo_runs", self.name),
+                "pictures": os.path.join(area, "goal_space", self.name)}
 
     def command(self) -> str:
         """The runner command that makes (or resumes) this job alone."""
@@ -158,13 +159,31 @@ def run_curriculum_job(job: Job, paths: dict[str, str], verbose: int) -> dict[st
 
     entry = _entry(job)
     kwargs = run_kwargs_from_entry(entry, job.spec.algo)
+    on_eval = None
+    if job.method in job.options.get("pictures", ()):
+        on_eval = functools.partial(_goal_space_picture, folder=paths["pictures"])
     run = run_curriculum(job.env, seed=job.seed, total_env_steps=job.budget,
                          eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"],
-                         checkpoint_dir=paths["checkpoint"], keep_checkpoint=True, verbose=verbose, **kwargs)
+                         checkpoint_dir=paths["checkpoint"], keep_checkpoint=True, on_eval=on_eval, verbose=verbose,
+                         **kwargs)
     return {"suite": job.suite, "tag": job.tag, "env": job.env, "method": job.method, "seed": job.seed,
             "learner": kwargs["learner"], "reward_type": kwargs["reward_type"],
             "callback_kwargs": kwargs["callback_kwargs"], "learner_kwargs": kwargs["learner_kwargs"], **run.summary(),
             "zoo_command": zoo_command(job.spec.algo, entry, job.seed, job.budget)}
+
+
+def _goal_space_picture(run: Any, model: Any, callback: Any, folder: str) -> None:
+    """After an evaluation: the goals the curriculum labelled last, on the goal space (too easy / GOID / too hard),
+    as ``<folder>/goals_<env steps>.png`` (a sequence of them shows the GOID goals moving outward)."""
+    import matplotlib.pyplot as plt
+
+    from sb3_goalgan.plotting import plot_curriculum_iteration
+
+    if callback.last_labelled_goals is None or not callback.label_history:
+        return  # no outer iteration yet
+    os.makedirs(folder, exist_ok=True)
+    out = os.path.join(folder, f"goals_{callback.total_env_steps:08d}.png")
+    plt.close(plot_curriculum_iteration(callback, callback.label_history[-1]["goid"], out=out))
 
 
 def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:

@@ -41,7 +41,9 @@ class Suite:
     :param eval_every: env steps between evaluations
     :param overrides: ``learner`` / ``curriculum`` / ``wrapper`` / ``coverage`` kwargs replacing the entry's
     :param method_overrides: per method, more overrides (e.g. the oracle's rollouts)
-    :param options: kind-specific settings (``goalgail``: demos kind and count, eval episodes, train envs)
+    :param options: kind-specific settings (``goalgail``: demos kind and count, eval episodes, train envs;
+        ``curriculum``: ``pictures``, the methods whose jobs draw the goal space after every evaluation into
+        ``results/<area>/goal_space/<job>/``)
     :param description: one line for ``--list``
     """
 
@@ -76,6 +78,7 @@ _ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
 PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
                                 replay_old_fraction=0.2)}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
+_PICTURES = {"pictures": ("goalgan",)}
 
 SUITES: dict[str, Suite] = {s.name: s for s in (
     # -- Goal GAN (Florensa et al. 2018): coverage ------------------------------------------------------------------
@@ -98,20 +101,21 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
     # The paper's multi-path maze, its Ant and a longer maze; "uniform" samples the whole goal box (the paper's
     # baseline), "uniform_feasible" only the free cells (privileged).
     Suite("medium_trpo", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", ("PointMaze_Medium-v3",), _GOALGAN,
-          seeds=(0,), steps=2_000_000, eval_every=200_000, method_overrides=_ORACLE,
+          seeds=(0,), steps=2_000_000, eval_every=200_000, method_overrides=_ORACLE, options=_PICTURES,
           description="multi-path maze (PointMaze_Medium), fixed start, TRPO (the paper's learner)"),
     Suite("medium_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Medium-v3",), _SAC_METHODS,
-          steps=300_000, eval_every=20_000, method_overrides={"goalgan": PREDICTOR},
+          steps=300_000, eval_every=20_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
           description="multi-path maze, fixed start, SAC + HER (-1 / 0), Goal GAN with success-model labels"),
     Suite("large_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Large-v3",), _SAC_METHODS,
-          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR},
+          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
           description="large maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antumaze_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_UMaze-v5",), _SAC_METHODS,
-          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR},
+          seeds=(0,), steps=1_000_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
           description="Ant in the U-maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antopen_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_Open-v5",),
           ("goalgan", "uniform"), seeds=(0,), steps=1_000_000, eval_every=50_000,
-          method_overrides={"goalgan": PREDICTOR}, description="Ant in free space (AntMaze_Open), SAC + HER (-1 / 0)"),
+          method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
+          description="Ant in free space (AntMaze_Open), SAC + HER (-1 / 0)"),
     # A record of how far HER alone gets on a small goal space (no target).
     Suite("pointmass_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac",
           ("sb3_goalgan/PointMass4D-v0", "sb3_goalgan/PointMass6D-v0"), ("goalgan", "uniform"), seeds=(0,),

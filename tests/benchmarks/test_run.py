@@ -61,7 +61,8 @@ def test_job_names_paths_and_subsets(bench, tmp_path):
     assert job.paths(results) == {
         "csv": str(area / f"{job.name}.csv"), "json": str(area / f"{job.name}.json"),
         "checkpoint": str(ckpt / job.name), "lock": str(ckpt / f"{job.name}.lock"),
-        "log": str(ckpt / f"{job.name}.log"), "zoo": str(ckpt / "zoo_runs" / job.name)}
+        "log": str(ckpt / f"{job.name}.log"), "zoo": str(ckpt / "zoo_runs" / job.name),
+        "pictures": str(area / "goal_space" / job.name)}
     assert bench.Job("expert", "FetchPickAndPlace-v4", "her", 2).paths(results)["csv"] == str(
         tmp_path / "goalgail" / "expert__FetchPickAndPlace-v4__her__s2.csv")
 
@@ -201,7 +202,7 @@ def test_curriculum_job_end_to_end(bench, tmp_path, capsys):
     """A real Goal GAN job in its own process (the local pool), skipped when rerun, then extended in-process."""
     results = str(tmp_path)
     job = bench.Job("pointmass", "sb3_goalgan/PointMass2D-v0", "goalgan", 0, steps=500, eval_every=250,
-                    overrides=json.dumps(TINY_CURRICULUM))
+                    overrides=json.dumps({**TINY_CURRICULUM, "options": {"pictures": ["goalgan"]}}))
     paths = job.paths(results)
     records = bench.run_jobs([job], results, workers=1)
     assert [r["returncode"] for r in records] == [0], open(paths["log"]).read()
@@ -220,6 +221,9 @@ def test_curriculum_job_end_to_end(bench, tmp_path, capsys):
     assert [next(iter(c.values()))["adapter_kwargs"] for c in callbacks] == [{"grid_spacing": 2.0}] * 2
     assert next(iter(callbacks[0].values()))["method"] == "goalgan"
     assert TrainingCheckpoint(paths["checkpoint"]).exists()  # kept: the job can be extended
+    # The goal-space pictures (the option): one after every evaluation that follows an outer iteration.
+    pictures = sorted(os.listdir(paths["pictures"]))
+    assert pictures and all(p.startswith("goals_") and p.endswith(".png") for p in pictures)
     assert f"run {job.name}" in open(paths["log"]).read() and _lock_is_free(paths["lock"])
 
     assert bench.run_jobs([job], results, workers=1) == []  # done: no process started
