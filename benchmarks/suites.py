@@ -153,4 +153,8 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
     Suite("throughput", "throughput", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4",),
           ("goalgail_vs_ddpg",), seeds=(0,), steps=2000, options=dict(metric="steps_per_second", repeats=2, warmup=500),
           description="env steps/s and peak RSS, GoalGAIL vs SB3 DDPG + HER, interleaved runs (throughput.py)"),
+    Suite("throughput_tqc", "throughput", "goalgail", "goalgail_tqc.yml", "goalgail_tqc", ("FetchPickAndPlace-v4",),
+          ("goalgail_tqc_vs_tqc",), seeds=(0,), steps=2000,
+          options=dict(metric="steps_per_second", repeats=2, warmup=500),
+          description="env steps/s and peak RSS, goalGAIL on TQC vs sb3-contrib TQC + HER, interleaved runs"),
 )}

@@ -1,4 +1,5 @@
-"""Throughput and peak memory: GoalGAIL (goalgail mode) vs SB3's DDPG + HerReplayBuffer on FetchPickAndPlace-v4.
+"""Throughput and peak memory: GoalGAIL (goalgail mode) vs SB3's DDPG + HerReplayBuffer on FetchPickAndPlace-v4,
+and the same for goalGAIL on sb3-contrib's TQC vs TQC + HerReplayBuffer (``--algo goalgail_tqc``).
 
 Both sides are built from the ``zoo_configs/goalgail.yml`` FetchPickAndPlace-v4 entry
 (:class:`~sb3_goalgan.experiments.config.ZooEntry`, :mod:`sb3_goalgan.experiments.goalgail`): 3 x 256, batch 256,
@@ -8,9 +9,11 @@ side is ``DDPG("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, re
 n_sampled_goal / goal_selection_strategy>, **learner_kwargs(entry), action_noise=<the entry's>)``. Each run is its
 own subprocess, so its peak RSS (``VmHWM`` of ``/proc/self/status``, read by the run itself at its end) is its own;
 the 20 expert demos are recorded once by the parent and loaded from their ``.npz`` by the GoalGAIL runs (140 KiB
-of arrays). Runs (each a set of overrides of the entry, :func:`side_overrides`):
+of arrays). With ``--algo goalgail_tqc`` the entry is ``zoo_configs/goalgail_tqc.yml``'s, the ``sb3*`` runs are
+sb3-contrib's TQC + ``HerReplayBuffer`` and the GoalGAIL runs ``GoalGAILTQC``. Runs (each a set of overrides of
+the entry, :func:`side_overrides`):
 
-* ``sb3``: ``stable_baselines3.DDPG`` + ``HerReplayBuffer``
+* ``sb3``: ``stable_baselines3.DDPG`` (or ``sb3_contrib.TQC``) + ``HerReplayBuffer``
 * ``sb3_352``: the same with batch 352 (the entry's 256 + 96): as many rows per gradient step as ``goalgail`` (the
   identical-batch reference for it; the table's "vs sb3, same rows" column divides by the ``sb3*`` run with equal
   rows)
@@ -62,6 +65,13 @@ RUNS = ("sb3", "sb3_352", "sb3_352_fused", "her", "goalgail", "goalgail_sb3adam"
 #: A runner job's method: the runs it interleaves (the comparison of ``benchmarks/results/goalgail/README.md``).
 COMPARISONS: dict[str, tuple[str, ...]] = {
     "goalgail_vs_ddpg": ("sb3", "sb3_352", "sb3_352_fused", "goalgail", "goalgail_sb3adam"),
+    "goalgail_tqc_vs_tqc": ("sb3", "sb3_352", "goalgail"),
+}
+#: Per zoo algo of the config: its config file, the SB3 learner of the ``sb3*`` runs, the GoalGAIL methods of the
+#: ``goalgail*`` and ``her`` runs (:data:`sb3_goalgan.experiments.goalgail.METHODS`).
+ALGOS: dict[str, dict[str, str]] = {
+    "goalgail": dict(conf="goalgail.yml", sb3="stable_baselines3.DDPG", goalgail="goalgail", her="her"),
+    "goalgail_tqc": dict(conf="goalgail_tqc.yml", sb3="sb3_contrib.TQC", goalgail="goalgail_tqc", her="tqc_her"),
 }
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -108,19 +118,25 @@ def side_overrides(entry: Any, name: str, buffer_size: int | None = None) -> dic
     return out
 
 
-def make_side(entry: Any, name: str, venv: Any, demos: Any, seed: int) -> Any:
-    """Run ``name``'s learner on ``venv``: SB3's own DDPG + HerReplayBuffer for ``sb3*``, else GoalGAIL (``her``
-    or ``goalgail`` mode) through :func:`sb3_goalgan.experiments.goalgail.make_model`; ``entry`` already holds the
-    run's overrides (:func:`side_overrides`)."""
+def make_side(entry: Any, name: str, venv: Any, demos: Any, seed: int, algo: str = "goalgail") -> Any:
+    """Run ``name``'s learner on ``venv``: the SB3 learner of ``algo`` (DDPG, or sb3-contrib TQC) + HerReplayBuffer
+    for ``sb3*``, else GoalGAIL on it (``her`` or ``goalgail`` mode) through
+    :func:`sb3_goalgan.experiments.goalgail.make_model`; ``entry`` already holds the run's overrides
+    (:func:`side_overrides`)."""
+    import importlib
+
     import numpy as np
-    from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.noise import NormalActionNoise
 
     from sb3_goalgan.experiments import goalgail as gg
 
+    sides = ALGOS[algo]
     if not name.startswith("sb3"):
-        method = "goalgail" if name.startswith("goalgail") else "her"
-        return gg.make_model(entry, method, venv, demos if method == "goalgail" else None, seed)
+        kind = "goalgail" if name.startswith("goalgail") else "her"
+        return gg.make_model(entry, sides[kind], venv, demos if kind == "goalgail" else None, seed, algo=algo)
+    module, cls = sides["sb3"].rsplit(".", 1)
+    learner = getattr(importlib.import_module(module), cls)
     kwargs = gg.learner_kwargs(entry, venv.num_envs, seed)
     std = entry.action_noise_std()
     if std is not None:
@@ -128,7 +144,7 @@ def make_side(entry: Any, name: str, venv: Any, demos: Any, seed: int) -> Any:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
     her = {k: v for k, v in dict(entry.learner_kwargs().get("replay_buffer_kwargs") or {}).items()
            if k in ("n_sampled_goal", "goal_selection_strategy")}
-    return DDPG("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=her, **kwargs)
+    return learner("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=her, **kwargs)
 
 
 # -- one run, in its own process -------------------------------------------------------------------------------------
@@ -148,7 +164,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     # Loaded from the .npz the parent recorded, so that the recording's own memory is not counted.
     demos = Demonstrations.load(spec["demos_path"]) if name.startswith("goalgail") else None
     venv = gg.make_env(entry, 1, seed, normalize=False)
-    model = make_side(entry, name, venv, demos, seed)
+    model = make_side(entry, name, venv, demos, seed, spec.get("algo", "goalgail"))
     rss_model = _vm_kib("VmRSS")
     model.learn(warmup)
     updates_before = model._n_updates
@@ -170,6 +186,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
             f.write(text.getvalue())
     return dict(
         name=name,
+        learner=type(model).__name__,
         env_steps=steps,
         gradient_steps=model._n_updates - updates_before,
         seconds=seconds,
@@ -194,7 +211,7 @@ def run_child(spec: dict[str, Any], verbose: int = 1) -> dict[str, Any]:
     return result
 
 
-def components(entry: Any, seed: int = 0, repeats: int = 60) -> dict[str, float]:
+def components(entry: Any, seed: int = 0, repeats: int = 60, algo: str = "goalgail") -> dict[str, float]:
     """Milliseconds per call of the pieces of a gradient step (one thread, 600 env steps into training)."""
     import torch as th
 
@@ -213,7 +230,7 @@ def components(entry: Any, seed: int = 0, repeats: int = 60) -> dict[str, float]
 
     out: dict[str, float] = {}
     for name in ("sb3", "her", "goalgail", "goalgail_256"):
-        model = make_side(entry.override(learner=side_overrides(entry, name)), name, venv, demos, seed)
+        model = make_side(entry.override(learner=side_overrides(entry, name)), name, venv, demos, seed, algo)
         model.learn(600)
         # train(1) alternates steps with and without a discriminator update (disc_train_freq=2).
         out[f"{name}: train(1) [ms]"] = timed(lambda m=model: m.train(1, m.batch_size))
@@ -251,7 +268,7 @@ def record_demos(folder: str, env_id: str = ENV_ID, seed: int = 0) -> str:
 
 def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats: int, buffer_size: int | None,
             command: str, conf: str = CONF, env_id: str = ENV_ID, learner: dict[str, Any] | None = None,
-            seed: int = 0, verbose: int = 1) -> tuple[dict[str, Any], list[str]]:
+            seed: int = 0, verbose: int = 1, algo: str = "goalgail") -> tuple[dict[str, Any], list[str]]:
     """Every run of ``runs``, ``repeats`` times interleaved, each in its own process; returns the summary (per-repeat
     numbers, medians, ratios, settings) and the markdown table's lines."""
     from sb3_goalgan.experiments import goalgail as gg
@@ -259,7 +276,7 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
     entry = load_entry(conf, env_id, learner)
     with tempfile.TemporaryDirectory() as tmp:
         spec = dict(steps=steps, warmup=warmup, buffer_size=buffer_size, demos_path=record_demos(tmp, env_id, seed),
-                    conf=conf, env=env_id, learner=learner or {}, seed=seed)
+                    conf=conf, env=env_id, learner=learner or {}, seed=seed, algo=algo)
         results: dict[str, list[dict]] = {name: [] for name in runs}
         for _ in range(repeats):
             for name in runs:
@@ -269,7 +286,8 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
     learner_settings = {k: v for k, v in gg.learner_kwargs(entry, 1, seed).items() if k not in ("seed", "device")}
     summary: dict[str, Any] = dict(
         env=env_id, steps=steps, warmup=warmup, repeats=repeats, buffer_size=buffer, threads=1, seed=seed,
-        host=platform.node(), command=command, conf=os.path.basename(entry.conf),
+        host=platform.node(), command=command, conf=os.path.basename(entry.conf), algo=algo,
+        sb3_learner=ALGOS[algo]["sb3"],
         learner=dict(learner_settings, action_noise_std=entry.action_noise_std(),
                      her={k: v for k, v in dict(entry.learner_kwargs().get("replay_buffer_kwargs") or {}).items()
                           if k in ("n_sampled_goal", "goal_selection_strategy")}),
@@ -277,7 +295,8 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
         runs=results, table={}, ratios={},
     )
     lines = [
-        f"Throughput and peak RSS on {env_id}, {steps} timed env steps after {warmup} warm-up "
+        f"Throughput and peak RSS on {env_id}, {ALGOS[algo]['sb3']} (sb3*) vs goalGAIL on it, {steps} timed env "
+        f"steps after {warmup} warm-up "
         f"steps, median of {repeats} interleaved runs, 1 torch thread, buffer {buffer:g} "
         f"(`{command}`).",
         "",
@@ -347,7 +366,7 @@ def run_throughput_job(job: Any, paths: dict[str, str], verbose: int) -> dict[st
     summary, lines = compare(
         COMPARISONS[job.method], steps, int(options.get("warmup", WARMUP)), int(options.get("repeats", REPEATS)),
         options.get("buffer_size"), job.command(), conf=suite.conf, env_id=job.env, learner=learner or None,
-        seed=job.seed, verbose=verbose)
+        seed=job.seed, verbose=verbose, algo=suite.algo)
     rows = [dict(method=name, env=job.env, seed=job.seed, env_steps=steps,
                  steps_per_second=sum(r["env_steps_per_second"] for r in rs) / len(rs))
             for name, rs in summary["runs"].items()]
@@ -367,6 +386,8 @@ def main() -> None:
     parser.add_argument("--buffer-size", type=int, default=None, help="replay buffer size (default: the entry's)")
     parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--runs", nargs="+", default=list(RUNS), choices=RUNS)
+    parser.add_argument("--algo", choices=sorted(ALGOS), default="goalgail",
+                        help="goalgail: DDPG (zoo_configs/goalgail.yml); goalgail_tqc: TQC (goalgail_tqc.yml)")
     parser.add_argument("--profile", choices=RUNS, default=None, help="only profile this run")
     parser.add_argument("--components", action="store_true", help="only time the pieces of a gradient step")
     parser.add_argument("--results", default=RESULTS)
@@ -378,7 +399,7 @@ def main() -> None:
     os.makedirs(args.results, exist_ok=True)
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
     if args.components:
-        result = components(load_entry())
+        result = components(load_entry(ALGOS[args.algo]["conf"]), algo=args.algo)
         with open(os.path.join(args.results, "components.json"), "w") as f:
             json.dump(dict(result, command=command), f, indent=2)
         for key, value in result.items():
@@ -388,11 +409,12 @@ def main() -> None:
         out = os.path.join(args.results, f"profile_{args.profile}.txt")
         with tempfile.TemporaryDirectory() as tmp:
             run_child(dict(name=args.profile, steps=args.steps, warmup=args.warmup, buffer_size=args.buffer_size,
-                           demos_path=record_demos(tmp), conf=CONF, env=ENV_ID, learner={}, seed=0,
-                           profile_out=out))
+                           demos_path=record_demos(tmp), conf=ALGOS[args.algo]["conf"], env=ENV_ID, learner={},
+                           seed=0, algo=args.algo, profile_out=out))
         print(f"wrote {out}")
         return
-    summary, lines = compare(args.runs, args.steps, args.warmup, args.repeats, args.buffer_size, command)
+    summary, lines = compare(args.runs, args.steps, args.warmup, args.repeats, args.buffer_size, command,
+                             conf=ALGOS[args.algo]["conf"], algo=args.algo)
     write_outputs(summary, lines, os.path.join(args.results, "throughput.json"),
                   os.path.join(args.results, "throughput.md"))
     print("\n".join(lines))
