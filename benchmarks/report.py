@@ -113,12 +113,30 @@ def _curves(folder: str, metric: str) -> list[tuple[str, dict[str, Any], list[di
     return [(p, info, rows) for p, info, rows in _jobs(folder) if rows and metric in rows[0]]
 
 
+def longest_goid_drought(label_history: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                         below: float = 0.95) -> int:
+    """The most consecutive outer iterations with a GOID share of 0 while coverage (the last evaluation at or before
+    the iteration) was below ``below``: the Goal GAN issue's stall measure (target: at most 2)."""
+    longest = run = 0
+    for entry in label_history:
+        before = [r["coverage"] for r in rows if r["env_steps"] <= entry["env_steps"]]
+        if entry["goid"] <= 0.0 and (not before or before[-1] < below):
+            run += 1
+            longest = max(longest, run)
+        else:
+            run = 0
+    return longest
+
+
 def summary_table(folder: str, metric: str, threshold: float) -> str:
     """Markdown: one line per finished job. Curves oscillate from one evaluation to the next (a policy forgetting
-    goals), so besides the final value: the best, the mean of the last three and the first step >= ``threshold``."""
+    goals), so besides the final value: the best, the mean of the last three and the first step >= ``threshold``.
+    Curriculum jobs also get the Goal GAN issue's per-job targets: stable (mean of the last 3 >= best - 0.05), the
+    longest run of GOID-0 iterations below coverage 0.95, and the curriculum's share of env steps and time."""
     coverage = metric == "coverage"
     head = ["suite", "env", "method", "seed", "env steps", "final", "best", "mean of last 3", f"first >= {threshold}"]
-    head += ["labelling share of env steps", "curriculum share of train time"] if coverage else ["train env steps/s"]
+    head += (["stable", "GOID-0 run", "labelling share of env steps", "curriculum share of train time"] if coverage
+             else ["train env steps/s"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for csv_path, info, rows in _curves(folder, metric):
         values = [r[metric] for r in rows]
@@ -128,7 +146,10 @@ def summary_table(folder: str, metric: str, threshold: float) -> str:
                  f"{rows[-1]['env_steps'] / 1000:.0f}k",
                  f"{values[-1]:.3f}", f"{max(values):.3f}", f"{np.mean(values[-3:]):.3f}", first]
         if coverage:
-            cells += [f"{info.get('labelling_share_of_env_steps', 0):.1%}",
+            history = info.get("label_history") or []
+            cells += ["yes" if np.mean(values[-3:]) >= max(values) - 0.05 else "no",
+                      str(longest_goid_drought(history, rows)) if history else "-",
+                      f"{info.get('labelling_share_of_env_steps', 0):.1%}",
                       f"{info.get('curriculum_share_of_train_time', 0):.1%}"]
         else:
             cells.append(f"{info.get('train_env_steps_per_second', float('nan')):.0f}")

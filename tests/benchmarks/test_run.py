@@ -498,6 +498,18 @@ def _finished_job(folder, suite, env, method, seed, metric, rows, **summary):
         json.dump(dict(env=env, method=method, seed=seed, env_steps=rows[-1][0], **summary), f)
 
 
+def test_longest_goid_drought_counts_zero_goid_iterations_below_the_coverage_bar(bench):
+    import report
+
+    rows = [dict(env_steps=s, coverage=c) for s, c in [(0, 0.1), (100, 0.5), (300, 0.96), (500, 0.9)]]
+    goid = [(50, 0.0), (150, 0.0), (250, 0.0), (350, 0.0), (450, 0.0), (550, 0.0), (650, 0.0), (750, 0.3), (850, 0.0)]
+    history = [dict(env_steps=s, goid=g) for s, g in goid]
+    # 50-250: three at coverage < 0.95; 350, 450 at 0.96 do not count and break the run; 550-650: two more.
+    assert report.longest_goid_drought(history, rows) == 3
+    assert report.longest_goid_drought(history, rows, below=0.0) == 0
+    assert report.longest_goid_drought([], rows) == 0
+
+
 def test_summary_tables_plots_and_readme(bench, tmp_path):
     results = tmp_path / "results"
     goalgan = str(results / "goalgan")
@@ -519,6 +531,7 @@ def test_summary_tables_plots_and_readme(bench, tmp_path):
     assert bench.main(["--summary", "--results", str(results), "--readme", str(readme)]) == 0
     table = open(os.path.join(goalgan, "summary.md")).read()
     assert "| umaze_sac_neg | PointMaze_UMaze-v3 | goalgan | 1 | 100k | 0.950 | 0.950 |" in table
+    assert "| 0.475 | 100k | no | - | 10.0% | 20.0% |" in table  # last 3 below best - 0.05; no label history
     assert table.count("| umaze_sac_neg |") == 6 and "| uniform |" not in table
     assert os.path.exists(os.path.join(goalgan, "aggregate.md")) and os.path.exists(
         os.path.join(goalgan, "aggregate.json"))
