@@ -498,6 +498,24 @@ def _finished_job(folder, suite, env, method, seed, metric, rows, **summary):
         json.dump(dict(env=env, method=method, seed=seed, env_steps=rows[-1][0], **summary), f)
 
 
+def test_goal_space_strips_put_a_jobs_pictures_side_by_side(bench, tmp_path):
+    import matplotlib.pyplot as plt
+    import report
+
+    job_dir = tmp_path / "goal_space" / "medium_trpo__PointMaze_Medium-v3__goalgan__s0"
+    job_dir.mkdir(parents=True)
+    for steps in range(0, 900_000, 100_000):  # 9 pictures, of which 6 are shown
+        fig, ax = plt.subplots(figsize=(2, 2))
+        ax.plot([0, steps], [0, 1])
+        fig.savefig(job_dir / f"goals_{steps:08d}.png")
+        plt.close(fig)
+    (tmp_path / "goal_space" / "empty_job").mkdir()
+    written = report.goal_space_strips(str(tmp_path))
+    assert written == [str(tmp_path / "medium_trpo__PointMaze_Medium-v3__goalgan__s0__goal_space.png")]
+    strip = plt.imread(written[0])
+    assert strip.shape[1] > 5 * strip.shape[0]  # six panels in a row
+
+
 def test_longest_goid_drought_counts_zero_goid_iterations_below_the_coverage_bar(bench):
     import report
 
