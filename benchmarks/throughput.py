@@ -69,7 +69,7 @@ COMPARISONS: dict[str, tuple[str, ...]] = {
 }
 #: Per zoo algo of the config: its config file, the SB3 learner of the ``sb3*`` runs, the GoalGAIL methods of the
 #: ``goalgail*`` and ``her`` runs (:data:`sb3_goalgan.experiments.goalgail.METHODS`).
-ALGOS: dict[str, dict[str, str]] = {
+SIDES: dict[str, dict[str, str]] = {
     "goalgail": dict(conf="goalgail.yml", sb3="stable_baselines3.DDPG", goalgail="goalgail", her="her"),
     "goalgail_tqc": dict(conf="goalgail_tqc.yml", sb3="sb3_contrib.TQC", goalgail="goalgail_tqc", her="tqc_her"),
 }
@@ -131,7 +131,7 @@ def make_side(entry: Any, name: str, venv: Any, demos: Any, seed: int, algo: str
 
     from sb3_goalgan.experiments import goalgail as gg
 
-    sides = ALGOS[algo]
+    sides = SIDES[algo]
     if not name.startswith("sb3"):
         kind = "goalgail" if name.startswith("goalgail") else "her"
         return gg.make_model(entry, sides[kind], venv, demos if kind == "goalgail" else None, seed, algo=algo)
@@ -287,7 +287,7 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
     summary: dict[str, Any] = dict(
         env=env_id, steps=steps, warmup=warmup, repeats=repeats, buffer_size=buffer, threads=1, seed=seed,
         host=platform.node(), command=command, conf=os.path.basename(entry.conf), algo=algo,
-        sb3_learner=ALGOS[algo]["sb3"],
+        sb3_learner=SIDES[algo]["sb3"],
         learner=dict(learner_settings, action_noise_std=entry.action_noise_std(),
                      her={k: v for k, v in dict(entry.learner_kwargs().get("replay_buffer_kwargs") or {}).items()
                           if k in ("n_sampled_goal", "goal_selection_strategy")}),
@@ -295,7 +295,7 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
         runs=results, table={}, ratios={},
     )
     lines = [
-        f"Throughput and peak RSS on {env_id}, {ALGOS[algo]['sb3']} (sb3*) vs goalGAIL on it, {steps} timed env "
+        f"Throughput and peak RSS on {env_id}, {SIDES[algo]['sb3']} (sb3*) vs goalGAIL on it, {steps} timed env "
         f"steps after {warmup} warm-up "
         f"steps, median of {repeats} interleaved runs, 1 torch thread, buffer {buffer:g} "
         f"(`{command}`).",
@@ -386,7 +386,7 @@ def main() -> None:
     parser.add_argument("--buffer-size", type=int, default=None, help="replay buffer size (default: the entry's)")
     parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--runs", nargs="+", default=list(RUNS), choices=RUNS)
-    parser.add_argument("--algo", choices=sorted(ALGOS), default="goalgail",
+    parser.add_argument("--algo", choices=sorted(SIDES), default="goalgail",
                         help="goalgail: DDPG (zoo_configs/goalgail.yml); goalgail_tqc: TQC (goalgail_tqc.yml)")
     parser.add_argument("--profile", choices=RUNS, default=None, help="only profile this run")
     parser.add_argument("--components", action="store_true", help="only time the pieces of a gradient step")
@@ -399,7 +399,7 @@ def main() -> None:
     os.makedirs(args.results, exist_ok=True)
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
     if args.components:
-        result = components(load_entry(ALGOS[args.algo]["conf"]), algo=args.algo)
+        result = components(load_entry(SIDES[args.algo]["conf"]), algo=args.algo)
         with open(os.path.join(args.results, "components.json"), "w") as f:
             json.dump(dict(result, command=command), f, indent=2)
         for key, value in result.items():
@@ -409,12 +409,12 @@ def main() -> None:
         out = os.path.join(args.results, f"profile_{args.profile}.txt")
         with tempfile.TemporaryDirectory() as tmp:
             run_child(dict(name=args.profile, steps=args.steps, warmup=args.warmup, buffer_size=args.buffer_size,
-                           demos_path=record_demos(tmp), conf=ALGOS[args.algo]["conf"], env=ENV_ID, learner={},
+                           demos_path=record_demos(tmp), conf=SIDES[args.algo]["conf"], env=ENV_ID, learner={},
                            seed=0, algo=args.algo, profile_out=out))
         print(f"wrote {out}")
         return
     summary, lines = compare(args.runs, args.steps, args.warmup, args.repeats, args.buffer_size, command,
-                             conf=ALGOS[args.algo]["conf"], algo=args.algo)
+                             conf=SIDES[args.algo]["conf"], algo=args.algo)
     write_outputs(summary, lines, os.path.join(args.results, "throughput.json"),
                   os.path.join(args.results, "throughput.md"))
     print("\n".join(lines))
