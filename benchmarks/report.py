@@ -68,11 +68,13 @@ _GOALGAIL_HEADLINES: list[dict[str, Any]] = [
     dict(title="FetchPickAndPlace, 20 expert demos, DDPG", suite="expert", env="FetchPickAndPlace-v4",
          methods=["goalgail", "her", "her_bc", "gail", "goalgail_sag"], threshold=0.8,
          command=f"{_RUN} --suite expert --envs FetchPickAndPlace-v4 --methods goalgail her her_bc gail goalgail_sag"),
-    dict(title="FetchPickAndPlace ablations: what each part of goalGAIL buys", suite="expert",
-         env="FetchPickAndPlace-v4",
-         methods=["goalgail", "goalgail_const", "goalgail_nodisc", "goalgail_norelabel", "gail_const"],
-         threshold=0.8, command=f"{_RUN} --suite expert --envs FetchPickAndPlace-v4 --methods goalgail "
-                                "goalgail_const goalgail_nodisc goalgail_norelabel gail_const"),
+    # The goalGAIL issue asks for the ablation table at 100k and at 200k: one row each.
+    *(dict(title="FetchPickAndPlace ablations: what each part of goalGAIL buys", suite="expert",
+           env="FetchPickAndPlace-v4", at=at,
+           methods=["goalgail", "goalgail_const", "goalgail_nodisc", "goalgail_norelabel", "gail_const"],
+           threshold=0.8, command=f"{_RUN} --suite expert --envs FetchPickAndPlace-v4 --methods goalgail "
+                                  "goalgail_const goalgail_nodisc goalgail_norelabel gail_const")
+      for at in (100_000, 200_000)),
     dict(title="FetchPickAndPlace, 20 demos of a half-success expert", suite="noisy", env="FetchPickAndPlace-v4",
          methods=["goalgail", "her_bc"], threshold=0.8, command=f"{_RUN} --suite noisy"),
     dict(title="FetchPickAndPlace, 20 expert demos, TQC", suite="expert_tqc", env="FetchPickAndPlace-v4",

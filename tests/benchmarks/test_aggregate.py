@@ -91,6 +91,10 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
     assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
     assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
+    # ``at``: every method read at that step (interpolated), as the ablation rows at 100k and at 200k.
+    row = agg.headline_table(groups, [dict(title="T", suite="s", env="PointMaze_UMaze-v3", threshold=0.9, at=500,
+                                           methods=["goalgan", "uniform"], command="cmd")]).splitlines()[2]
+    assert "goalgan 0.525 [" in row and "uniform 0.200 [" in row
     # A method of another suite (a --tag variant) under its suite/method name, compared the same way.
     for seed in range(3):
         _write(tmp_path, "s-v", "goalgan", seed, [(0, 0.1), (1000, 0.2)])
