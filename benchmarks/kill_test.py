@@ -53,7 +53,9 @@ RUNNERS: dict[str, dict[str, Any]] = {
         area="goalgan", eval_every=1000, steps=12000, job="umaze_sac_neg__PointMaze_UMaze-v3__goalgan__s0",
         metric="coverage", exact_grid=False),
     "goalgail": dict(
-        args=["run.py", "--suite", "expert", "--methods", "goalgail", "--seeds", "0", "--steps", "6000",
+        # --envs: the expert suite also holds FetchPush-v4; the test is about one job.
+        args=["run.py", "--suite", "expert", "--envs", "FetchPickAndPlace-v4", "--methods", "goalgail", "--seeds", "0",
+              "--steps", "6000",
               "--eval-every", "500", "--workers", "1", "--overrides", '{"options": {"n_eval": 10}}'],
         area="goalgail", eval_every=500, steps=6000, job="expert__FetchPickAndPlace-v4__goalgail__s0",
         metric="success_rate", exact_grid=True),
