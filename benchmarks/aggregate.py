@@ -167,6 +167,14 @@ def separated(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return a["ci95"][1] < b["ci95"][0] or b["ci95"][1] < a["ci95"][0]
 
 
+def sooner(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether ``a`` reaches a threshold sooner than ``b`` by the README's rule: both on at least 3 seeds, every seed
+    of ``a`` got there (a censored seed is only a lower bound) and ``a``'s 95% interval of env steps ends below
+    ``b``'s (``b``'s censored seeds are lower bounds too, which can only move ``b`` later)."""
+    return (min(len(a["per_seed"]), len(b["per_seed"])) >= 3 and a["n_censored"] == 0
+            and a["ci95"][1] < b["ci95"][0])
+
+
 def _at(group: Group, steps: float) -> dict[str, Any]:
     return _interval(group.on_grid(np.array([float(steps)]))[:, 0])
 
@@ -179,7 +187,8 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
     compared with each other), ``threshold``, ``command`` and optionally ``at`` (env steps; default: the last step
     every seed of every method reached). A method ``"<suite>/<method>"`` is read from another suite of the same
     env (e.g. a ``--tag`` variant, ``"umaze_trpo-predictor/goalgan"``) and shown under that name. A comparison is
-    stated only where the 95% intervals separate.
+    stated only where the 95% intervals separate: of the values at that step, and (:func:`sooner`) of the env steps
+    to the threshold.
     """
     lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold "
              "within them: mean [95% CI] (per seed; + not reached) | verdict (95% intervals) |",
@@ -204,10 +213,15 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
             a, b = values[head], values[other]
             if min(len(a["per_seed"]), len(b["per_seed"])) < 3:
                 verdicts.append(f"{head} vs {other}: no claim (< 3 seeds)")
-            elif separated(a, b):
+                continue
+            if separated(a, b):
                 verdicts.append(f"{head} {'>' if a['mean'] > b['mean'] else '<'} {other}")
             else:
                 verdicts.append(f"{head} vs {other}: not separated")
+            # The sample-efficiency claim, stated on its own: two methods can end level and still differ in speed.
+            for first, second in ((head, other), (other, head)):
+                if sooner(to[first], to[second]):
+                    verdicts[-1] += f" (sooner to {row['threshold']}: {first})"
         lines.append(f"| {row['title']} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
                      f"| {'; '.join(verdicts) or '-'} |")
     return "\n".join(lines) + "\n"

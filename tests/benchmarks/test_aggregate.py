@@ -90,6 +90,7 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
     row = table.splitlines()[2]
     assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
+    assert "sooner" not in row  # nobody reaches 0.9 before the only evaluation after 0
     assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
     # ``at``: every method read at that step (interpolated), as the ablation rows at 100k and at 200k.
     row = agg.headline_table(groups, [dict(title="T", suite="s", env="PointMaze_UMaze-v3", threshold=0.9, at=500,
@@ -116,3 +117,19 @@ def test_steps_to_a_threshold_within_a_horizon(agg, tmp_path):
     row = agg.headline_table(groups, [dict(title="T", suite="h", env="PointMaze_UMaze-v3", threshold=0.95,
                                            methods=["goalgan", "uniform"], command="c")]).splitlines()[2]
     assert "goalgan >= 1k [-] (1k+); uniform >= 1k [-] (1k+)" in row  # both censored at 600 (shown as 1k)
+
+
+def test_headline_table_states_who_reaches_the_threshold_sooner(agg, tmp_path):
+    # Both end at 1.0; "fast" reaches 0.9 at 1000-1200, "slow" at 2900-3100; "late" never on one seed (censored).
+    for seed in range(3):
+        for method, rows in [("fast", [(0, 0.1), (1000 + 100 * seed, 0.9), (4000, 1.0)]),
+                             ("slow", [(0, 0.1), (2900 + 100 * seed, 0.9), (4000, 1.0)]),
+                             ("late", [(0, 0.1), (500, 0.95 if seed else 0.5), (4000, 0.95 if seed else 0.5)])]:
+            _write(tmp_path, "q", method, seed, rows)
+            (tmp_path / f"q__PointMaze_UMaze-v3__{method}__s{seed}.json").write_text("{}")
+    groups = agg.load_groups(str(tmp_path), "coverage", finished_only=True)
+    row = agg.headline_table(groups, [dict(title="T", suite="q", env="PointMaze_UMaze-v3", threshold=0.9,
+                                           methods=["slow", "fast", "late"], command="c")]).splitlines()[2]
+    assert "slow vs fast: not separated (sooner to 0.9: fast)" in row
+    # "late" is faster on two seeds, but its third never got there: no "sooner" either way.
+    assert row.endswith("slow > late |") and "late)" not in row
