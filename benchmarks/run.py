@@ -113,11 +113,13 @@ class Job:
 def make_jobs(suite: Suite, envs: Sequence[str] | None = None, methods: Sequence[str] | None = None,
               seeds: Sequence[int] | None = None, steps: int | None = None, eval_every: int | None = None,
               tag: str = "", overrides: str = "") -> list[Job]:
-    """The suite's jobs (or a subset), env-major then seed, so early results cover every method."""
+    """The suite's jobs (or a subset), env-major then seed, so early results cover every method. A method or env
+    the suite does not list is an error: its results would land under the suite's name without being the suite's
+    (a new env goes into the suite's ``envs``, with its ``zoo_configs`` entry)."""
     for what, given, known in (("methods", methods, list(suite.methods)), ("envs", envs, list(suite.envs))):
         unknown = sorted(set(given or ()) - set(known))
-        if unknown and what == "methods":
-            raise SystemExit(f"suite {suite.name}: unknown methods {unknown}; it has {known}")
+        if unknown:
+            raise SystemExit(f"suite {suite.name}: unknown {what} {unknown}; it has {known}")
     return [Job(suite.name, env, method, int(seed), steps, eval_every, tag, overrides)
             for env in envs or suite.envs for seed in (seeds if seeds is not None else suite.seeds)
             for method in methods or suite.methods]

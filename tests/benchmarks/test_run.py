@@ -81,6 +81,8 @@ def test_job_names_paths_and_subsets(bench, tmp_path):
         for s in (7, 8) for m in ("goalgan", "uniform")]
     with pytest.raises(SystemExit, match="no_such_method"):
         bench.make_jobs(pointmass, methods=["goalgan", "no_such_method"])
+    with pytest.raises(SystemExit, match=r"suite pointmass: unknown envs \['PointMaze_UMaze-v3'\]"):
+        bench.make_jobs(pointmass, envs=["PointMaze_UMaze-v3"])  # has a YAML entry, but is not the suite's
     assert sorted(j.method for j in bench.make_jobs(suites["tiny"])) == ["uniform", "uniform_feasible"]
     for suite in suites.values():  # every suite makes its jobs, of a kind the runner runs
         assert suite.kind in bench.KINDS and bench.make_jobs(suite), suite.name
