@@ -55,8 +55,7 @@ RUNNERS: dict[str, dict[str, Any]] = {
     "goalgail": dict(
         # --envs: the expert suite also holds FetchPush-v4; the test is about one job.
         args=["run.py", "--suite", "expert", "--envs", "FetchPickAndPlace-v4", "--methods", "goalgail", "--seeds", "0",
-              "--steps", "6000",
-              "--eval-every", "500", "--workers", "1", "--overrides", '{"options": {"n_eval": 10}}'],
+              "--steps", "6000", "--eval-every", "500", "--workers", "1", "--overrides", '{"options": {"n_eval": 10}}'],
         area="goalgail", eval_every=500, steps=6000, job="expert__FetchPickAndPlace-v4__goalgail__s0",
         metric="success_rate", exact_grid=True),
 }
