@@ -400,8 +400,9 @@ def main() -> None:
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
     if args.components:
         result = components(load_entry(SIDES[args.algo]["conf"]), algo=args.algo)
-        with open(os.path.join(args.results, "components.json"), "w") as f:
-            json.dump(dict(result, command=command), f, indent=2)
+        from sb3_goalgan.common.io import atomic_write_json
+
+        atomic_write_json(os.path.join(args.results, "components.json"), dict(result, command=command), indent=2)
         for key, value in result.items():
             print(f"{key:45s} {value:7.2f}")
         return
