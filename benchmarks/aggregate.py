@@ -180,7 +180,7 @@ def _at(group: Group, steps: float) -> dict[str, Any]:
 
 
 def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dict[str, Any]],
-                   metric: str = "coverage") -> str:
+                   metric: str = "coverage", min_seeds: int = 3) -> str:
     """The README's results table: one row per headline comparison, every method at the same env-step count.
 
     Each ``rows`` entry: ``title``, ``suite``, ``env`` (as in the CSV names), ``methods`` (the first is the one
@@ -189,14 +189,26 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
     env (e.g. a ``--tag`` variant, ``"umaze_trpo-predictor/goalgan"``) and shown under that name. A comparison is
     stated only where the 95% intervals separate: of the values at that step, and (:func:`sooner`) of the env steps
     to the threshold.
+
+    Only methods with at least ``min_seeds`` finished seeds enter a row, and only rows with at least two such
+    methods (a comparison) enter the table: the README states nothing that rests on fewer seeds. What is left out
+    is listed under the table with its seed counts and no numbers (those are in ``aggregate.md``).
     """
     lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold "
              "within them: mean [95% CI] (per seed; + not reached) | verdict (95% intervals) |",
              "|---|---|---|---|---|"]
+    pending: list[str] = []
     for row in rows:
         keys = {m: tuple(m.split("/", 1)) if "/" in m else (row["suite"], m) for m in row["methods"]}
-        found = [(m, groups[(suite, row["env"], method)]) for m, (suite, method) in keys.items()
-                 if (suite, row["env"], method) in groups]
+        present = [(m, groups[(suite, row["env"], method)]) for m, (suite, method) in keys.items()
+                   if (suite, row["env"], method) in groups]
+        found = [(m, g) for m, g in present if len(g.seeds) >= min_seeds]
+        if len(found) < 2:
+            found = []
+        shown = {m for m, _ in found}
+        short = f"{row['title']}: " + ", ".join(f"{m} {len(g.seeds)}" for m, g in present if m not in shown)
+        if len(shown) < len(present) and short not in pending:  # the rows of one table at two steps: once
+            pending.append(short)
         if not found:
             continue
         at = row.get("at") or min(g.common_end for _, g in found)
@@ -224,6 +236,11 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
                     verdicts[-1] += f" (sooner to {row['threshold']}: {first})"
         lines.append(f"| {row['title']} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
                      f"| {'; '.join(verdicts) or '-'} |")
+    if len(lines) == 2:
+        lines = [f"No comparison rests on {min_seeds} finished seeds yet."]
+    if pending:
+        lines += ["", f"Not in the table yet (fewer than {min_seeds} finished seeds, or no method to compare with; "
+                  "their numbers are in `aggregate.md`, with no claim): " + "; ".join(pending) + "."]
     return "\n".join(lines) + "\n"
 
 

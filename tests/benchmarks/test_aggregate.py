@@ -83,12 +83,24 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
         (tmp_path / f"s__PointMaze_UMaze-v3__uniform__s{seed}.json").write_text("{}")
         (tmp_path / f"s__PointMaze_UMaze-v3__fit_all__s{seed}.json").write_text("{}")
     _write(tmp_path, "s", "oracle", 0, [(0, 0.1), (500, 0.2)])  # running (no JSON): left out
+    for seed in range(2):  # finished, but on 2 seeds only: named under the table, no numbers, no claim
+        _write(tmp_path, "s", "mega", seed, [(0, 0.1), (1000, 1.0)])
+        (tmp_path / f"s__PointMaze_UMaze-v3__mega__s{seed}.json").write_text("{}")
     groups = agg.load_groups(str(tmp_path), "coverage", finished_only=True)
     assert ("s", "PointMaze_UMaze-v3", "oracle") not in groups
     table = agg.headline_table(groups, [dict(title="T", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
-                                             methods=["goalgan", "uniform", "fit_all", "oracle"], command="cmd")])
-    row = table.splitlines()[2]
-    assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |")
+                                             methods=["goalgan", "uniform", "fit_all", "oracle", "mega"],
+                                             command="cmd"),
+                                        # one method on 3 seeds and nothing to compare it with: no row
+                                        dict(title="Alone", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
+                                             methods=["goalgan", "mega"], command="c2")])
+    lines = table.splitlines()
+    row = lines[2]
+    assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |") and "mega" not in row
+    assert len(lines) == 5 and "Alone" not in "".join(lines[:3])
+    assert lines[4].startswith("Not in the table yet (fewer than 3 finished seeds")
+    assert lines[4].endswith("): T: mega 2; Alone: goalgan 3, mega 2.")
+    assert "1.000" not in lines[4]
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
     assert "sooner" not in row  # nobody reaches 0.9 before the only evaluation after 0
     assert "goalgan 0.950 [" in row and "uniform 0.300 [" in row
@@ -115,7 +127,8 @@ def test_steps_to_a_threshold_within_a_horizon(agg, tmp_path):
     assert long_run.steps_to(0.95) == [(800, False)]
     assert long_run.steps_to(0.95, horizon=600) == [(600, True)]  # censored at the common horizon, not a "hit"
     row = agg.headline_table(groups, [dict(title="T", suite="h", env="PointMaze_UMaze-v3", threshold=0.95,
-                                           methods=["goalgan", "uniform"], command="c")]).splitlines()[2]
+                                           methods=["goalgan", "uniform"], command="c")],
+                             min_seeds=1).splitlines()[2]
     assert "goalgan >= 1k [-] (1k+); uniform >= 1k [-] (1k+)" in row  # both censored at 600 (shown as 1k)
 
 

@@ -562,4 +562,6 @@ def test_summary_tables_plots_and_readme(bench, tmp_path):
     text = readme.read_text()
     assert "\nold\n" not in text and "U-maze, fixed start, SAC + HER, -1 / 0 reward" in text and text.endswith("rest\n")
     assert "goalgan 3, uniform_feasible 3" in text
-    assert "| FetchPickAndPlace, 20 expert demos, DDPG at 20k" in text and "| goalgail 1 | goalgail 0.900 [-]" in text
+    # One goalGAIL seed: named under its table, no row, no numbers.
+    assert "| FetchPickAndPlace, 20 expert demos, DDPG at" not in text and "goalgail 0.900" not in text
+    assert "fewer than 3 finished seeds" in text and "FetchPickAndPlace, 20 expert demos, DDPG: goalgail 1;" in text
