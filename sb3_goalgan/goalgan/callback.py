@@ -125,9 +125,10 @@ class GoalGANCallback(BaseCallback):
         lr, batch_size)
     :param adapter_kwargs: passed to the label env's adapter (e.g. a fixed start)
     :param success_model_kwargs: passed to :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`
-        (``bandwidth``, ``max_records``, ``prior_weight``, ``prior_mean``, ``min_support``). The model is trained on
-        every finished training episode (and labelling rollout) whatever the label source; where labelling
-        rollouts run, its predictions are scored against them (``curriculum/success_model_brier``)
+        (``bandwidth``, a number or ``"cv"``, ``max_records``, ``prior_weight``, ``prior_mean``, ``min_support``).
+        The model is trained on every finished training episode (and labelling rollout) whatever the label source;
+        where labelling rollouts run, its predictions are scored against them (``curriculum/success_model_brier``);
+        the width in use is logged as ``curriculum/success_model_bandwidth``
     :param stall_patience: after this many consecutive outer iterations with a GOID share below
         ``stall_threshold``, the next set is drawn from ``stall_candidates`` x as many candidates (the method's
         goals and buffer goals plus Gaussian noise of ``stall_noise_std``), kept where the success model rates them
@@ -457,6 +458,7 @@ class GoalGANCallback(BaseCallback):
         self._success_model_stats = {
             "success_model_mean": float(predicted.mean()) if n else float("nan"),
             "success_model_records": float(len(self.success_model)),
+            "success_model_bandwidth": self.success_model.current_bandwidth,
         }
         if label_source == "predictor":
             return self.success_model.estimate(goals)

@@ -13,6 +13,19 @@ measured over ``n`` rollouts), with goals normalised by the goal-space half-widt
 rather than a classifier: it is calibrated by construction where the data are dense (a local average of
 outcomes), needs no training loop or learning rate, forgets by its window as the policy changes, and says how much
 evidence it has (the support ``sum_i w_i(g)``), which is what tells a goal nobody tried from a too-hard one.
+
+Two traps. The bandwidth: a fixed fraction of the goal space is right where success changes slowly, but where it
+jumps (the edge of a thin feasible region, a wall) a wide kernel averages the two sides. On the 4-D point mass
+(feasible slab 0.6 thick in two of its dimensions, goal box 10 wide, h = 0.5) most goals the curriculum attempted
+were infeasible, yet rated GOID by their feasible neighbours, and feasible ones were never rated too easy
+(``benchmarks/results/goalgan/README.md``). And the prior: with ``alpha = 1`` at ``p0 = 0.5``, a goal needs more
+than 4 effective failures (successes) nearby before it can be rated too hard (too easy), which a narrow kernel in a
+sparse space rarely has; ``prior_weight=0`` with ``min_support`` leaves the unknown unlabelled instead.
+``bandwidth="cv"`` picks ``h`` from a grid by leave-one-goal-out cross-validation: each of the most recent outcomes
+is predicted from the records of *other* goals (the same goal attempted again is left out too, since the curriculum
+asks about goals not yet tried), scored by the Brier score, and the ``h`` with the lowest mean score is used until
+new outcomes arrive. Standard for Nadaraya-Watson regression (e.g. Hardle, *Applied Nonparametric Regression*,
+1990, ch. 5); it needs no knowledge of the env.
 """
 
 from __future__ import annotations
@@ -30,35 +43,55 @@ class KernelSuccessModel:
     :param goal_low: lower bound of the goal space, shape ``(goal_dim,)``
     :param goal_high: upper bound of the goal space, shape ``(goal_dim,)``
     :param bandwidth: kernel width ``h`` in units of the goal-space half-width per dimension; about the scale over
-        which the policy's success changes (the goal noise of the curriculum is of the same order)
+        which the policy's success changes (the goal noise of the curriculum is of the same order), or ``"cv"``:
+        chosen from ``bandwidth_grid`` by leave-one-goal-out cross-validation on the records (module docstring)
     :param max_records: window of the most recent outcomes used (older ones are forgotten: the policy changes)
     :param prior_weight: pseudo-count ``alpha`` of the prior ``p0`` (shrinks estimates with little support)
     :param prior_mean: ``p0``, the success assumed where there is no evidence (0.5: undecided)
     :param min_support: :meth:`estimate` returns NaN where the kernel support is below this (nothing nearby tried)
     :param chunk_size: goals evaluated per batch in :meth:`predict` (bounds the memory of the distance matrix)
+    :param bandwidth_grid: the candidates of ``bandwidth="cv"`` (same units as ``bandwidth``)
+    :param cv_queries: ``bandwidth="cv"``: the most recent records scored (each against all the others)
     """
+
+    #: ``bandwidth="cv"`` uses the grid's middle value until this many records exist.
+    MIN_CV_RECORDS = 50
 
     def __init__(
         self,
         goal_low: np.ndarray,
         goal_high: np.ndarray,
-        bandwidth: float = 0.1,
+        bandwidth: float | str = 0.1,
         max_records: int = 5000,
         prior_weight: float = 1.0,
         prior_mean: float = 0.5,
         min_support: float = 0.1,
         chunk_size: int = 256,
+        bandwidth_grid: tuple[float, ...] = (0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2),
+        cv_queries: int = 1000,
     ):
         self.goal_low, self.goal_high = check_bounds(goal_low, goal_high, owner="KernelSuccessModel")
-        if bandwidth <= 0 or max_records < 1 or prior_weight < 0 or min_support < 0 or chunk_size < 1:
+        if isinstance(bandwidth, str):
+            if bandwidth != "cv":
+                raise ValueError(f"KernelSuccessModel: bandwidth must be a number > 0 or 'cv', got {bandwidth!r}")
+        elif not bandwidth > 0:
+            raise ValueError(f"KernelSuccessModel: bandwidth must be > 0 or 'cv', got {bandwidth}")
+        grid = tuple(float(h) for h in bandwidth_grid)
+        if not grid or not all(h > 0 and np.isfinite(h) for h in grid) or cv_queries < 1:
+            raise ValueError(f"KernelSuccessModel: need a non-empty bandwidth_grid of numbers > 0 and cv_queries >= 1, "
+                             f"got {bandwidth_grid}, {cv_queries}")
+        if max_records < 1 or prior_weight < 0 or min_support < 0 or chunk_size < 1:
             raise ValueError(
-                "KernelSuccessModel: need bandwidth > 0, max_records >= 1, prior_weight >= 0, min_support >= 0 and "
-                f"chunk_size >= 1, got {bandwidth}, {max_records}, {prior_weight}, {min_support}, {chunk_size}"
+                "KernelSuccessModel: need max_records >= 1, prior_weight >= 0, min_support >= 0 and "
+                f"chunk_size >= 1, got {max_records}, {prior_weight}, {min_support}, {chunk_size}"
             )
         if not 0.0 <= prior_mean <= 1.0:
             raise ValueError(f"KernelSuccessModel: prior_mean must be in [0, 1], got {prior_mean}")
         self.goal_dim = int(self.goal_low.shape[0])
-        self.bandwidth = float(bandwidth)
+        self.bandwidth = bandwidth if isinstance(bandwidth, str) else float(bandwidth)
+        self.bandwidth_grid = grid
+        self.cv_queries = int(cv_queries)
+        self._cv: tuple[int, float] | None = None  # (n_seen it was chosen at, h)
         self.max_records = int(max_records)
         self.prior_weight = float(prior_weight)
         self.prior_mean = float(prior_mean)
@@ -96,6 +129,33 @@ class KernelSuccessModel:
         self.w = np.concatenate([self.w, w[keep]])[-self.max_records:]
         self.n_seen += int(keep.sum())
 
+    @property
+    def current_bandwidth(self) -> float:
+        """The kernel width in use: the fixed ``bandwidth``, or the one cross-validation picks on the records."""
+        if not isinstance(self.bandwidth, str):
+            return self.bandwidth
+        if len(self.y) < self.MIN_CV_RECORDS:
+            return self.bandwidth_grid[len(self.bandwidth_grid) // 2]
+        if self._cv is None or self._cv[0] != self.n_seen:
+            scores = self.cv_scores()
+            self._cv = (self.n_seen, self.bandwidth_grid[int(np.argmin(scores))])
+        return self._cv[1]
+
+    def cv_scores(self) -> np.ndarray:
+        """Leave-one-goal-out Brier score of each ``bandwidth_grid`` value on the ``cv_queries`` newest records:
+        each is predicted from every record of another goal (an identical goal, attempted again, is left out)."""
+        queries = np.arange(max(0, len(self.y) - self.cv_queries), len(self.y))
+        losses = np.zeros(len(self.bandwidth_grid))
+        for start in range(0, len(queries), self.chunk_size):
+            q = queries[start : start + self.chunk_size]
+            d2 = ((self.z[q][:, None, :] - self.z[None, :, :]) ** 2).sum(-1)
+            other = d2 > 1e-12
+            for i, h in enumerate(self.bandwidth_grid):
+                k = np.exp((-0.5 / h**2) * d2) * other * self.w[None, :]
+                p = self._pool(k @ self.y, k.sum(1))
+                losses[i] += float((self.w[q] * (p - self.y[q]) ** 2).sum())
+        return losses / max(float(self.w[queries].sum()), 1e-12)
+
     def predict_with_support(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated success probability and kernel support (effective number of attempts) per goal."""
         goals = check_goals(goals, self.goal_dim, owner="KernelSuccessModel.predict")
@@ -105,15 +165,23 @@ class KernelSuccessModel:
         if n == 0 or len(self.y) == 0:
             return p, support
         z = self._normalize(goals)
-        scale = -0.5 / self.bandwidth**2
+        scale = -0.5 / self.current_bandwidth**2
         for start in range(0, n, self.chunk_size):
             q = z[start : start + self.chunk_size]
             d2 = ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(-1)
             k = np.exp(scale * d2) * self.w[None, :]
             s = k.sum(1)
             support[start : start + len(q)] = s
-            p[start : start + len(q)] = (k @ self.y + self.prior_weight * self.prior_mean) / (s + self.prior_weight)
+            p[start : start + len(q)] = self._pool(k @ self.y, s)
         return p, support
+
+    def _pool(self, weighted_successes: np.ndarray, support: np.ndarray) -> np.ndarray:
+        """The estimate from kernel-weighted successes and support; the prior where there is no evidence at all
+        (with ``prior_weight=0`` the ratio is undefined there)."""
+        total = support + self.prior_weight
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p = (weighted_successes + self.prior_weight * self.prior_mean) / total
+        return np.where(total > 1e-12, p, self.prior_mean)
 
     def predict(self, goals: np.ndarray) -> np.ndarray:
         """Estimated success probability per goal (the prior ``p0`` where nothing nearby was tried)."""
@@ -138,6 +206,7 @@ class KernelSuccessModel:
         self.y = np.asarray(state["y"], dtype=np.float32).copy()
         self.w = np.asarray(state["w"], dtype=np.float32).copy()
         self.n_seen = int(state["n_seen"])
+        self._cv = None  # chosen again on the loaded records (deterministic: the same h as before the save)
 
 
 def brier_score(predicted: np.ndarray, observed: np.ndarray) -> float:

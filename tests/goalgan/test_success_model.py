@@ -70,6 +70,55 @@ def test_model_window_support_and_state():
         KernelSuccessModel(LOW, HIGH, bandwidth=0.0)
 
 
+def _slab_success(goals: np.ndarray) -> np.ndarray:
+    """The 4-D point mass's reachable set: within eps = 0.42 of the slab [-1, 1] x [-5, 5] x [-0.3, 0.3]^2."""
+    slab = np.array([1.0, 5.0, 0.3, 0.3])
+    return (np.linalg.norm(goals - np.clip(goals, -slab, slab), axis=1) <= 0.3 * np.sqrt(2)).astype(float)
+
+
+def test_cross_validated_bandwidth_resolves_a_thin_feasible_region():
+    # Goals as the 4-D curriculum attempted them (most near the slab, many just outside it), each tried twice:
+    # success is 1 within eps of the slab and 0 beyond, a jump over 0.3 units in a goal box 10 wide.
+    rng = np.random.default_rng(0)
+    low, high = np.full(4, -5.0), np.full(4, 5.0)
+    goals = np.concatenate([rng.normal(0, [0.8, 2.0, 0.7, 0.7], size=(1500, 4))] * 2)
+    test = rng.normal(0, [0.8, 2.0, 0.7, 0.7], size=(2000, 4))
+    feasible = _slab_success(test) == 1
+    shares = {}
+    for bandwidth in (0.1, "cv"):
+        # No pseudo-count: with one at 0.5, a goal needs > 4 effective failures nearby to be rated too hard.
+        model = KernelSuccessModel(low, high, bandwidth=bandwidth, prior_weight=0.0)
+        model.add(goals, _slab_success(goals))
+        p = model.predict(test)
+        shares[bandwidth] = (np.mean(p[~feasible] < 0.1), np.mean(p[feasible] > 0.9), np.mean(p[feasible] < 0.1))
+    assert model.current_bandwidth < 0.1
+    assert model.current_bandwidth == model.bandwidth_grid[int(np.argmin(model.cv_scores()))]
+    (hard_fixed, easy_fixed, _), (hard_cv, easy_cv, wrong_cv) = shares[0.1], shares["cv"]
+    # The fixed width rates almost every goal on either side GOID; the chosen one labels the two sides apart.
+    assert hard_fixed < 0.15 and easy_fixed < 0.05
+    assert hard_cv > 0.3 and easy_cv > 0.3 and wrong_cv < 0.05
+    # Noisy outcomes of a smooth map: the smallest width would fit the noise, cross-validation does not take it.
+    smooth = KernelSuccessModel(LOW, HIGH, bandwidth="cv")
+    g2 = rng.uniform(LOW, HIGH, size=(3000, 2))
+    smooth.add(g2, rng.random(3000) < true_success(g2))
+    assert smooth.current_bandwidth > smooth.bandwidth_grid[0]
+    # Chosen again only when outcomes arrive; the same choice after a save / load.
+    other = KernelSuccessModel(LOW, HIGH, bandwidth="cv")
+    other.load_state_dict(smooth.state_dict())
+    assert other.current_bandwidth == smooth.current_bandwidth
+    few = KernelSuccessModel(LOW, HIGH, bandwidth="cv")
+    few.add(g2[:10], np.ones(10))
+    assert few.current_bandwidth == few.bandwidth_grid[len(few.bandwidth_grid) // 2]
+    # Without a prior, a goal far from every record gets the prior mean, not NaN.
+    lone = KernelSuccessModel(LOW, HIGH, prior_weight=0.0)
+    lone.add(np.array([[4.0, 4.0]]), np.array([1.0]))
+    assert lone.predict(np.array([[-4.0, -4.0], [4.0, 4.0]])).tolist() == [0.5, 1.0]
+    with pytest.raises(ValueError, match="bandwidth must be a number > 0 or 'cv'"):
+        KernelSuccessModel(LOW, HIGH, bandwidth="auto")
+    with pytest.raises(ValueError, match="bandwidth_grid"):
+        KernelSuccessModel(LOW, HIGH, bandwidth="cv", bandwidth_grid=())
+
+
 def _ppo(seed: int = 0) -> PPO:
     env = make_vec_env(PM2, n_envs=1, seed=seed, wrapper_class=GoalCurriculumWrapper)
     return PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, policy_kwargs=dict(net_arch=[16]), seed=seed)
@@ -85,6 +134,16 @@ def test_predictor_labels_cost_no_env_steps_and_rollouts_score_it(tmp_path):
     assert cb.success_model.n_seen > 0
     assert all("success_model_mean" in h for h in cb.label_history)
     assert cb.label_history[-1]["n_labelled"] > 0  # goals nobody tried are labelled from their neighbours
+    assert {h["success_model_bandwidth"] for h in cb.label_history} == {0.1}
+
+    # A cross-validated width (few records here: the grid's middle value until 50 are in) is logged with the labels.
+    model = _ppo()
+    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, label_source="predictor", n_rollouts=0,
+                         gan_iterations=5, init_gan_iterations=5, init_episodes=1, seed=0,
+                         success_model_kwargs=dict(bandwidth="cv", prior_weight=0.0))
+    model.learn(512, callback=cb)
+    assert cb.success_model.bandwidth == "cv"
+    assert all(h["success_model_bandwidth"] in cb.success_model.bandwidth_grid for h in cb.label_history)
 
     model = _ppo()
     model.set_logger(configure(str(tmp_path), ["csv"]))
