@@ -156,6 +156,10 @@ class KernelSuccessModel:
                 losses[i] += float((self.w[q] * (p - self.y[q]) ** 2).sum())
         return losses / max(float(self.w[queries].sum()), 1e-12)
 
+    def records(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The outcomes in the window: goals (in goal-space units), success rates, attempts behind each."""
+        return self.z.astype(np.float64) * self._half_width + self._center, self.y.copy(), self.w.copy()
+
     def predict_with_support(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated success probability and kernel support (effective number of attempts) per goal."""
         goals = check_goals(goals, self.goal_dim, owner="KernelSuccessModel.predict")

@@ -1,0 +1,55 @@
+"""benchmarks/label_diagnosis.py on a hand-made checkpoint: reachable shares and the labels of each setting."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_goalgan.goalgan import KernelSuccessModel
+
+BENCHMARKS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "benchmarks")
+
+
+@pytest.fixture(scope="module")
+def diag():
+    if BENCHMARKS not in sys.path:
+        sys.path.insert(0, BENCHMARKS)
+    return importlib.import_module("label_diagnosis")
+
+
+def test_label_diagnosis_reads_a_checkpoint_and_scores_each_setting(diag, tmp_path):
+    # 2-D point mass: slab [-1, 1] x [-5, 5], success radius 0.3. Goals on the slab succeed, goals 2 away fail.
+    rng = np.random.default_rng(0)
+    inside = np.stack([rng.uniform(-1, 1, 400), rng.uniform(-5, 5, 400)], axis=1)
+    outside = inside + np.array([3.0, 0.0]) * np.sign(inside[:, :1] + 1e-9)
+    model = KernelSuccessModel(np.full(2, -5.0), np.full(2, 5.0))
+    model.add(np.concatenate([inside, outside]), np.concatenate([np.ones(400), np.zeros(400)]))
+    goals = np.concatenate([inside[:10], outside[:30]]).astype(np.float32)
+    assert diag.reachable(goals, 2).tolist() == [True] * 10 + [False] * 30
+
+    job = "pointmass-x__sb3_goalgan_PointMass2D-v0__goalgan__s0"
+    ckpt = tmp_path / "goalgan" / "checkpoints" / job / "ckpt-000003"
+    ckpt.mkdir(parents=True)
+    th.save({"success_model": model.state_dict(), "goals": goals}, ckpt / "callback.pt")
+    assert diag.main([job, "--results", str(tmp_path), "--bandwidths", "0.05", "cv", "--prior-weights", "0"]) == 0
+    result = json.loads((tmp_path / "goalgan" / "label_diagnosis" / f"{job}.json").read_text())
+    assert result["records"] == 800 and result["attempted_reachable_share"] == 0.5
+    assert (result["success_reachable"], result["success_unreachable"]) == (1.0, 0.0)
+    assert result["goal_set_reachable_share"] == 0.25
+    fixed, cv = result["settings"]
+    assert (fixed["bandwidth"], fixed["chosen_bandwidth"], cv["bandwidth"]) == ("0.05", 0.05, "cv")
+    # The two sides are 2 apart (0.2 of the half-width): a narrow kernel labels every goal right.
+    assert fixed["unreachable_too_hard"] == 1.0 and fixed["reachable_too_easy"] == 1.0 and fixed["goid_share"] == 0
+    assert result["command"].startswith("python benchmarks/label_diagnosis.py " + job)
+    table = (tmp_path / "goalgan" / "label_diagnosis" / f"{job}.md").read_text()
+    assert "| 0.05 | 0.05 | 0 | 100% | 100% | 0% | 0% |" in table
+    with pytest.raises(SystemExit, match="no checkpoint"):
+        diag.main(["pointmass__sb3_goalgan_PointMass2D-v0__goalgan__s9", "--results", str(tmp_path)])
+    with pytest.raises(SystemExit, match="only point-mass jobs"):
+        diag.main(["umaze_trpo__PointMaze_UMaze-v3__goalgan__s0", "--results", str(tmp_path)])
