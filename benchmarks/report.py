@@ -47,7 +47,7 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          threshold=0.95, command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
                                  f"--seeds 0 1 2 --steps 600000 --tag predictor --overrides '{_PREDICTOR_JSON}'"),
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with success-model labels", suite="umaze_sac_neg",
-         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-predictor/goalgan", "goalgan", "uniform_feasible"],
+         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-predictor/goalgan", "goalgan", "uniform_feasible", "mega"],
          threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag predictor "
                                 f"--overrides '{_PREDICTOR_JSON}'"),
     dict(title="Multi-path maze (PointMaze_Medium), TRPO", suite="medium_trpo", env="PointMaze_Medium-v3",
