@@ -23,41 +23,42 @@ import shlex
 import sys
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 
+import sb3_goalgan.envs  # noqa: F401  (registers the point masses)
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
-from sb3_goalgan.envs import default_distance_threshold, default_feasible_bounds
 from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD, difficulty_labels
 from sb3_goalgan.goalgan.success_model import KernelSuccessModel
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def reachable(goals: np.ndarray, n_dims: int) -> np.ndarray:
+def reachable(goals: np.ndarray, env: Any) -> np.ndarray:
     """Whether each goal lies within the success radius of the point mass's feasible slab."""
-    low, high = default_feasible_bounds(n_dims)
-    distance = np.linalg.norm(goals - np.clip(goals, low, high), axis=1)
-    return distance <= default_distance_threshold(n_dims)
+    distance = np.linalg.norm(goals - np.clip(goals, env.feasible_low, env.feasible_high), axis=1)
+    return distance <= env.distance_threshold
 
 
-def diagnose(state: dict[str, Any], n_dims: int, bandwidths: list[str], prior_weights: list[float],
+def diagnose(state: dict[str, Any], env: Any, bandwidths: list[str], prior_weights: list[float],
              r_min: float = 0.1, r_max: float = 0.9) -> dict[str, Any]:
-    """The numbers above, from a curriculum's saved state (``GoalGANCallback`` state dict)."""
+    """The numbers above, from a curriculum's saved state (``GoalGANCallback`` state dict) and the point mass
+    (:class:`~sb3_goalgan.envs.PointMassEnv`) its job ran on."""
     records, goals = state["success_model"], np.asarray(state["goals"], dtype=np.float64)
-    low, high = np.full(n_dims, -5.0), np.full(n_dims, 5.0)  # the registered point masses' goal box
+    low, high = env.goal_low, env.goal_high
     probe = KernelSuccessModel(low, high)
     probe.load_state_dict(records)
     attempted, y, _ = probe.records()
-    within = reachable(attempted, n_dims)
+    within = reachable(attempted, env)
     out: dict[str, Any] = {
         "records": int(len(y)), "attempted_reachable_share": float(within.mean()),
         "success_reachable": float(y[within].mean()) if within.any() else None,
         "success_unreachable": float(y[~within].mean()) if (~within).any() else None,
-        "goal_set": int(len(goals)), "goal_set_reachable_share": float(reachable(goals, n_dims).mean()),
+        "goal_set": int(len(goals)), "goal_set_reachable_share": float(reachable(goals, env).mean()),
         "settings": [],
     }
-    ok = reachable(goals, n_dims)
+    ok = reachable(goals, env)
     for bandwidth in bandwidths:
         for prior_weight in prior_weights:
             model = KernelSuccessModel(low, high, bandwidth="cv" if bandwidth == "cv" else float(bandwidth),
@@ -105,15 +106,15 @@ def main(argv: list[str] | None = None) -> int:
         env = job.split("__")[1]
         if "PointMass" not in env:
             raise SystemExit(f"{job}: only point-mass jobs have a known reachable set (env {env})")
-        n_dims = int(env.split("PointMass")[1].split("D")[0])
         ckpts = sorted(glob.glob(os.path.join(args.results, "goalgan", "checkpoints", job, "ckpt-*", "callback.pt")))
         if not ckpts:
             raise SystemExit(f"{job}: no checkpoint under {args.results}/goalgan/checkpoints/{job}")
         state = th.load(ckpts[-1], weights_only=False)
         if state.get("success_model") is None:
             raise SystemExit(f"{ckpts[-1]}: the curriculum has no success model")
+        point_mass = gym.make(env.replace("sb3_goalgan_", "sb3_goalgan/", 1)).unwrapped  # job names use "_"
         result = dict(job=job, checkpoint=os.path.relpath(ckpts[-1], args.results), command=command,
-                      **diagnose(state, n_dims, args.bandwidths, args.prior_weights))
+                      **diagnose(state, point_mass, args.bandwidths, args.prior_weights))
         atomic_write_json(os.path.join(out_dir, f"{job}.json"), result, indent=1)
         atomic_write_text(os.path.join(out_dir, f"{job}.md"), _markdown(job, result, command))
         print(_markdown(job, result, command))

@@ -71,11 +71,8 @@ class KernelSuccessModel:
         cv_queries: int = 1000,
     ):
         self.goal_low, self.goal_high = check_bounds(goal_low, goal_high, owner="KernelSuccessModel")
-        if isinstance(bandwidth, str):
-            if bandwidth != "cv":
-                raise ValueError(f"KernelSuccessModel: bandwidth must be a number > 0 or 'cv', got {bandwidth!r}")
-        elif not bandwidth > 0:
-            raise ValueError(f"KernelSuccessModel: bandwidth must be > 0 or 'cv', got {bandwidth}")
+        if not (bandwidth == "cv" if isinstance(bandwidth, str) else bandwidth > 0):
+            raise ValueError(f"KernelSuccessModel: bandwidth must be a number > 0 or 'cv', got {bandwidth!r}")
         grid = tuple(float(h) for h in bandwidth_grid)
         if not grid or not all(h > 0 and np.isfinite(h) for h in grid) or cv_queries < 1:
             raise ValueError(f"KernelSuccessModel: need a non-empty bandwidth_grid of numbers > 0 and cv_queries >= 1, "
@@ -148,7 +145,7 @@ class KernelSuccessModel:
         losses = np.zeros(len(self.bandwidth_grid))
         for start in range(0, len(queries), self.chunk_size):
             q = queries[start : start + self.chunk_size]
-            d2 = ((self.z[q][:, None, :] - self.z[None, :, :]) ** 2).sum(-1)
+            d2 = self._sq_distances(self.z[q])
             other = d2 > 1e-12
             for i, h in enumerate(self.bandwidth_grid):
                 k = np.exp((-0.5 / h**2) * d2) * other * self.w[None, :]
@@ -172,12 +169,16 @@ class KernelSuccessModel:
         scale = -0.5 / self.current_bandwidth**2
         for start in range(0, n, self.chunk_size):
             q = z[start : start + self.chunk_size]
-            d2 = ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(-1)
+            d2 = self._sq_distances(q)
             k = np.exp(scale * d2) * self.w[None, :]
             s = k.sum(1)
             support[start : start + len(q)] = s
             p[start : start + len(q)] = self._pool(k @ self.y, s)
         return p, support
+
+    def _sq_distances(self, z: np.ndarray) -> np.ndarray:
+        """Squared distances from normalised goals ``z`` (one chunk) to every record, shape ``(len(z), records)``."""
+        return ((z[:, None, :] - self.z[None, :, :]) ** 2).sum(-1)
 
     def _pool(self, weighted_successes: np.ndarray, support: np.ndarray) -> np.ndarray:
         """The estimate from kernel-weighted successes and support; the prior where there is no evidence at all

@@ -7,10 +7,12 @@ import json
 import os
 import sys
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 
+import sb3_goalgan.envs  # noqa: F401
 from sb3_goalgan.goalgan import KernelSuccessModel
 
 BENCHMARKS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "benchmarks")
@@ -31,7 +33,8 @@ def test_label_diagnosis_reads_a_checkpoint_and_scores_each_setting(diag, tmp_pa
     model = KernelSuccessModel(np.full(2, -5.0), np.full(2, 5.0))
     model.add(np.concatenate([inside, outside]), np.concatenate([np.ones(400), np.zeros(400)]))
     goals = np.concatenate([inside[:10], outside[:30]]).astype(np.float32)
-    assert diag.reachable(goals, 2).tolist() == [True] * 10 + [False] * 30
+    env = gym.make("sb3_goalgan/PointMass2D-v0").unwrapped
+    assert diag.reachable(goals, env).tolist() == [True] * 10 + [False] * 30
 
     job = "pointmass-x__sb3_goalgan_PointMass2D-v0__goalgan__s0"
     ckpt = tmp_path / "goalgan" / "checkpoints" / job / "ckpt-000003"
