@@ -50,15 +50,14 @@ def diagnose(state: dict[str, Any], env: Any, bandwidths: list[str], prior_weigh
     probe = KernelSuccessModel(low, high)
     probe.load_state_dict(records)
     attempted, y, _ = probe.records()
-    within = reachable(attempted, env)
+    within, ok = reachable(attempted, env), reachable(goals, env)
     out: dict[str, Any] = {
         "records": int(len(y)), "attempted_reachable_share": float(within.mean()),
         "success_reachable": float(y[within].mean()) if within.any() else None,
         "success_unreachable": float(y[~within].mean()) if (~within).any() else None,
-        "goal_set": int(len(goals)), "goal_set_reachable_share": float(reachable(goals, env).mean()),
+        "goal_set": int(len(goals)), "goal_set_reachable_share": float(ok.mean()),
         "settings": [],
     }
-    ok = reachable(goals, env)
     for bandwidth in bandwidths:
         for prior_weight in prior_weights:
             model = KernelSuccessModel(low, high, bandwidth="cv" if bandwidth == "cv" else float(bandwidth),
