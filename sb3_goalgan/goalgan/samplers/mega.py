@@ -113,6 +113,11 @@ class MegaSampler(GoalSampler):
        reachable ones, deterministically. Sampling in proportion to inverse density (mrl's ``randomize``) would
        mostly return the bulk of the achieved-goal distribution when ``n`` is large, which MEGA is designed to avoid.
 
+    Not included: mrl's "go explore". Once the behaviour goal is reached, mrl makes random actions more likely with
+    every further step (``go_eexplore``). That is exploration in the learner's action sampling: the random action
+    must be the one stored in the replay buffer. A goal sampler, or the wrapper that resets episodes to its goals,
+    cannot do that, because SB3 stores the action it chose.
+
     Logged: ``curriculum/mega_log_density_mean`` (chosen goals), ``curriculum/mega_candidate_log_density_mean``,
     ``curriculum/mega_value_kept_fraction`` (candidates that passed the cutoff; NaN without a critic) and
     ``curriculum/mega_achieved_goals`` (how many achieved goals the density is estimated from).
