@@ -7,6 +7,7 @@
     python benchmarks/run.py --suite umaze_trpo --methods goalgan oracle --workers 2
     python benchmarks/run.py --suite expert --methods goalgail her --seeds 0 1 2 --ray-address auto
     python benchmarks/run.py --summary --readme README.md    # tables, aggregates, plots and the README's rows
+    python benchmarks/run.py --status --suite medium_sac     # done / running / partial / to do, env steps left
 
 Each job runs in its own process (one torch thread), on a local pool of ``--workers`` processes (default: one per
 core) or as Ray tasks (``--ray-address``; ``local`` starts a private instance). Its rows go to
@@ -434,6 +435,61 @@ def run_jobs(jobs: Sequence[Job], results: str, workers: int | None = None, ray_
     return records
 
 
+# -- where the jobs stand --------------------------------------------------------------------------------------------
+def _lock_held(path: str) -> bool:
+    """Whether a live process holds the job lock at ``path`` (see :func:`launch`)."""
+    if not os.path.exists(path):
+        return False
+    fd = os.open(path, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def job_status(job: Job, results: str) -> dict[str, Any]:
+    """Where one job stands: ``state`` is ``done`` (its JSON), ``running`` (a live process holds its lock),
+    ``partial`` (rows or a checkpoint from an interrupted run: rerunning its command resumes it) or ``todo``;
+    ``env_steps`` is the finished job's count, else its last evaluation's (0 if none)."""
+    paths = job.paths(results)
+    steps = _finished_steps(job, paths)
+    if steps is not None and not (job.spec.kind == "curriculum" and job.budget > steps):
+        return {"job": job, "state": "done", "env_steps": steps}
+    rows = read_rows(paths["csv"]) if os.path.exists(paths["csv"]) else []
+    last = max((int(float(r["env_steps"])) for r in rows if r.get("env_steps") not in (None, "")), default=0)
+    if _lock_held(paths["lock"]):
+        state = "running"
+    else:
+        from sb3_goalgan.checkpoint import TrainingCheckpoint
+
+        state = "partial" if rows or TrainingCheckpoint(paths["checkpoint"]).exists() else "todo"
+    return {"job": job, "state": state, "env_steps": last}
+
+
+def print_status(jobs: Sequence[Job], results: str) -> list[dict[str, Any]]:
+    """One line per job (state, env steps done / budget, the command that runs or resumes it), then per suite the
+    counts and the env steps left: what a session has to plan its cores with."""
+    statuses = [job_status(job, results) for job in jobs]
+    for st in statuses:
+        job = st["job"]
+        budget = f"{job.budget // 1000}k" if job.budget else "-"
+        print(f"{st['state']:8} {st['env_steps'] // 1000:>5}k / {budget:>6}  {job.command()}")
+    by_suite: dict[str, list[dict[str, Any]]] = {}
+    for st in statuses:
+        by_suite.setdefault(st["job"].suite, []).append(st)
+    for suite, group in by_suite.items():
+        counts = {state: sum(st["state"] == state for st in group) for state in ("done", "running", "partial", "todo")}
+        left = sum(max(st["job"].budget - st["env_steps"], 0) for st in group if st["state"] != "done")
+        print(f"{suite}: {len(group)} jobs, " + ", ".join(f"{n} {state}" for state, n in counts.items())
+              + f"; {left // 1000}k env steps left")
+    return statuses
+
+
 # -- summaries, plots, README ----------------------------------------------------------------------------------------
 def summarize(results: str, readme: str | None = None) -> None:
     """Per area: ``summary.md`` (every finished job), ``aggregate.md/json`` (seed means and intervals), the plots;
@@ -466,6 +522,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--ray-cpus-per-job", type=float, default=1.0)
     parser.add_argument("--results", default=RESULTS, help="results root (the jobs write to ROOT/<area>/)")
     parser.add_argument("--list", action="store_true", help="list the suites, then exit")
+    parser.add_argument("--status", action="store_true",
+                        help="where the selected jobs stand (every suite's if no --suite), then exit")
     parser.add_argument("--summary", action="store_true", help="only write the summaries and plots")
     parser.add_argument("--readme", help="with --summary: regenerate this README's results tables")
     parser.add_argument("--verbose", type=int, default=1)
@@ -485,8 +543,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.summary:
         summarize(results, args.readme)
         return 0
+    if args.status and args.suite is None:
+        print_status([job for suite in SUITES.values() for job in make_jobs(suite)], results)
+        return 0
     if args.suite is None:
-        parser.error("--suite is required (or --list / --summary)")
+        parser.error("--suite is required (or --list / --status / --summary)")
     if args.overrides:  # a bad JSON fails here, not in every job
         try:
             sections = json.loads(args.overrides)
@@ -497,6 +558,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--overrides: unknown sections {unknown}; use {sorted(OVERRIDE_SECTIONS)}")
     jobs = make_jobs(SUITES[args.suite], args.envs, args.methods, args.seeds, args.steps, args.eval_every, args.tag,
                      args.overrides)
+    if args.status:
+        print_status(jobs, results)
+        return 0
     records = run_jobs(jobs, results, args.workers, args.ray_address, args.ray_cpus_per_job, args.verbose)
     failed = [r for r in records if r["returncode"] not in (0, BUSY)]
     for record in failed:

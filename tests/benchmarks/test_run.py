@@ -198,6 +198,34 @@ def test_run_jobs_skips_finished_jobs_without_a_process(bench, tmp_path, capsys)
     assert "2 jobs, 2 already done" in capsys.readouterr().out
 
 
+def test_status_tells_done_running_partial_and_todo_jobs_apart(bench, tmp_path, capsys):
+    results = str(tmp_path)
+    done, running, partial, todo = (bench.Job("medium_sac", "PointMaze_Medium-v3", method, 0)
+                                    for method in ("goalgan", "uniform", "uniform_feasible", "mega"))
+    for job in (done, running, partial, todo):
+        os.makedirs(os.path.dirname(job.paths(results)["lock"]), exist_ok=True)
+    with open(done.paths(results)["json"], "w") as f:
+        json.dump({"env_steps": 300_000}, f)
+    for job, steps in ((running, 40_000), (partial, 60_000)):
+        write_rows(job.paths(results)["csv"], [{"method": job.method, "env": job.env, "seed": 0, "env_steps": s,
+                                                "coverage": 0.5} for s in (0, steps)], "coverage")
+    lock = os.open(running.paths(results)["lock"], os.O_RDWR | os.O_CREAT)
+    fcntl.flock(lock, fcntl.LOCK_EX)  # a live process (here: this test) runs the job
+    try:
+        statuses = bench.print_status([done, running, partial, todo], results)
+    finally:
+        os.close(lock)
+    assert [(st["state"], st["env_steps"]) for st in statuses] == [
+        ("done", 300_000), ("running", 40_000), ("partial", 60_000), ("todo", 0)]
+    out = capsys.readouterr().out
+    assert "medium_sac: 4 jobs, 1 done, 1 running, 1 partial, 1 todo; 800k env steps left" in out
+    assert out.splitlines()[2].startswith("partial     60k /   300k  python benchmarks/run.py --suite medium_sac")
+    # Released lock: the same job now reads as interrupted, and the CLI prints the same table.
+    assert bench.job_status(running, results)["state"] == "partial"
+    assert bench.main(["--status", "--suite", "medium_sac", "--seeds", "0", "--results", results]) == 0
+    assert "medium_sac: 4 jobs, 1 done, 0 running, 2 partial, 1 todo" in capsys.readouterr().out
+
+
 # -- real jobs -------------------------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_curriculum_job_end_to_end(bench, tmp_path, capsys):
