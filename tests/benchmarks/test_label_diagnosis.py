@@ -54,5 +54,14 @@ def test_label_diagnosis_reads_a_checkpoint_and_scores_each_setting(diag, tmp_pa
     assert "| 0.05 | 0.05 | 0 | 100% | 100% | 0% | 0% |" in table
     with pytest.raises(SystemExit, match="no checkpoint"):
         diag.main(["pointmass__sb3_goalgan_PointMass2D-v0__goalgan__s9", "--results", str(tmp_path)])
-    with pytest.raises(SystemExit, match="only point-mass jobs"):
-        diag.main(["umaze_trpo__PointMaze_UMaze-v3__goalgan__s0", "--results", str(tmp_path)])
+    with pytest.raises(SystemExit, match="only point-mass and maze jobs"):
+        diag.main(["fetch__FetchReach-v4__goalgan__s0", "--results", str(tmp_path)])
+
+
+def test_maze_goals_are_within_reach_up_to_the_success_radius_from_where_the_ball_can_be(diag):
+    # U-maze: free cells centred at (-1, 1), (0, 1), (1, 1), (1, 0), (-1, -1), (0, -1), (1, -1); (-1, 0) and (0, 0)
+    # are walls. The ball (radius 0.1) gets within 0.1 of a wall; success is within 0.45 of its centre.
+    within_reach, low, high = diag.ground_truth("PointMaze_UMaze-v3")
+    goals = np.array([[-1.0, 1.0], [1.0, 0.0], [-1.0, 0.0], [-1.0, 0.2], [-1.0, 0.1], [0.0, -0.2]])
+    assert within_reach(goals).tolist() == [True, True, False, True, False, True]
+    assert low.tolist() == [-1.5, -1.5] and high.tolist() == [1.5, 1.5]
