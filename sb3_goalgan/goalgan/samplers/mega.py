@@ -116,7 +116,8 @@ class MegaSampler(GoalSampler):
     Not included: mrl's "go explore". Once the behaviour goal is reached, mrl makes random actions more likely with
     every further step (``go_eexplore``). That is exploration in the learner's action sampling: the random action
     must be the one stored in the replay buffer. A goal sampler, or the wrapper that resets episodes to its goals,
-    cannot do that, because SB3 stores the action it chose.
+    cannot do that, because SB3 stores the action it chose. It also needs episodes that go on after the goal is
+    reached; the benchmarks' maze episodes end there.
 
     Logged: ``curriculum/mega_log_density_mean`` (chosen goals), ``curriculum/mega_candidate_log_density_mean``,
     ``curriculum/mega_value_kept_fraction`` (candidates that passed the cutoff; NaN without a critic) and
