@@ -28,7 +28,10 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
     *(dict(title=f"Point mass {n}-D, TRPO", suite="pointmass", env=f"sb3_goalgan_PointMass{n}D-v0",
            methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
            command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass{n}D-v0 --methods goalgan uniform "
-                   "uniform_l2 fit_all oracle --seeds 0 1 2")
+                   "uniform_l2 fit_all oracle --seeds 0 1 2"
+                   # Three more Goal GAN seeds in 4-D (session 13), run to the same 600k as its variants.
+                   + ("` and `" f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
+                      "--seeds 3 4 5 --steps 600000" if n == 4 else ""))
       for n in range(2, 7)),
     dict(title="U-maze, fixed start, TRPO", suite="umaze_trpo", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
