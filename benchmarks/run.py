@@ -308,6 +308,15 @@ KINDS = {"curriculum": run_curriculum_job, "goalgail": run_goalgail_job, "zoo": 
          "throughput": run_throughput_job}
 
 
+def _complete_steps(job: Job, paths: dict[str, str]) -> int | None:
+    """Env steps of a job that is done for its budget; None while it has work left: unfinished, or a finished
+    Goal GAN job whose budget was raised (an extension)."""
+    done = _finished_steps(job, paths)
+    if done is None or (job.spec.kind == "curriculum" and job.budget > done):
+        return None
+    return done
+
+
 def run_one(job: Job, results: str, verbose: int = 1) -> int:
     """Run (or resume, or extend) one job in this process; returns 0, or 1 if it was already done (skipped)."""
     import torch as th
@@ -394,11 +403,7 @@ def _report(record: dict[str, Any], n_done: int, total: int) -> None:
 def run_jobs(jobs: Sequence[Job], results: str, workers: int | None = None, ray_address: str | None = None,
              ray_cpus_per_job: float = 1.0, verbose: int = 1) -> list[dict[str, Any]]:
     """Every job not yet done, on ``workers`` local processes or as Ray tasks; returns their records."""
-    def pending(job: Job) -> bool:
-        done = _finished_steps(job, job.paths(results))
-        return done is None or (job.spec.kind == "curriculum" and job.budget > done)  # (an extension)
-
-    todo = [job for job in jobs if pending(job)]
+    todo = [job for job in jobs if _complete_steps(job, job.paths(results)) is None]
     print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done", flush=True)
     records: list[dict[str, Any]] = []
     n_done = len(jobs) - len(todo)
@@ -457,8 +462,8 @@ def job_status(job: Job, results: str) -> dict[str, Any]:
     ``partial`` (rows or a checkpoint from an interrupted run: rerunning its command resumes it) or ``todo``;
     ``env_steps`` is the finished job's count, else its last evaluation's (0 if none)."""
     paths = job.paths(results)
-    steps = _finished_steps(job, paths)
-    if steps is not None and not (job.spec.kind == "curriculum" and job.budget > steps):
+    steps = _complete_steps(job, paths)
+    if steps is not None:
         return {"job": job, "state": "done", "env_steps": steps}
     rows = read_rows(paths["csv"]) if os.path.exists(paths["csv"]) else []
     last = max((int(float(r["env_steps"])) for r in rows if r.get("env_steps") not in (None, "")), default=0)
