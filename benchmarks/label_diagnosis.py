@@ -70,10 +70,10 @@ def ground_truth(env_id: str) -> tuple[Callable[[np.ndarray], np.ndarray], np.nd
     if "PointMass" in env_id:
         point_mass = gym.make(env_id).unwrapped
         return functools.partial(reachable, env=point_mass), point_mass.goal_low, point_mass.goal_high
-    if "Maze" in env_id:
-        import gymnasium_robotics
+    from sb3_goalgan.experiments.curriculum import default_env_kwargs, is_maze
 
-        from sb3_goalgan.experiments.curriculum import default_env_kwargs
+    if is_maze(env_id):
+        import gymnasium_robotics
 
         gym.register_envs(gymnasium_robotics)
         env = gym.make(env_id, **default_env_kwargs(env_id))
