@@ -189,6 +189,13 @@ def _goal_space_picture(run: Any, model: Any, callback: Any, folder: str) -> Non
     plt.close(plot_curriculum_iteration(callback, callback.label_history[-1]["goid"], out=out))
 
 
+def _record_train_stats(loop: Any) -> None:
+    """Keep the learner's last ``train/`` statistics (critic and actor loss, ``disc_acc_expert``, ``disc_acc_gen``,
+    ``gail_reward_mean``, ...) with the evaluation row just measured: saved in the checkpoint with the rows, so a
+    resumed job keeps them, and written to the job's JSON (the CSV keeps its columns)."""
+    loop.rows[-1]["train_stats"] = dict(getattr(loop.model, "last_train_stats", {}))
+
+
 def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str, Any]:
     import torch as th
 
@@ -209,7 +216,7 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
         model_class=gg.learner_class(job.method, job.spec.algo), venv=venv, evaluator=evaluator,
         key={"method": job.method, "env": job.env, "seed": job.seed}, total_env_steps=job.budget,
         eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"], checkpoint_dir=paths["checkpoint"],
-        verbose=verbose,
+        on_eval=_record_train_stats, verbose=verbose,
     )
     model, history = loop.model, [(r["env_steps"], r["success_rate"]) for r in loop.rows]
     final = history[-1][1]
@@ -224,6 +231,9 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
         learner=dict(learner, action_noise_std=entry.action_noise_std(),
                      her=entry.learner_kwargs().get("replay_buffer_kwargs")),
         goalgail=None if model.mode == "her" else {key: getattr(model, key) for key in gg.GOALGAIL_LOGGED},
+        # The last train call's losses and discriminator statistics before each evaluation (none in rows that
+        # were measured by an older runner and resumed from its checkpoint).
+        train_stats=[[r["env_steps"], r["train_stats"]] for r in loop.rows if "train_stats" in r],
         elapsed_seconds=loop.wall_seconds, learn_seconds=loop.learn_seconds, eval_seconds=loop.eval_seconds,
         train_env_steps_per_second=model.num_timesteps / max(loop.learn_seconds, 1e-9),
         resumed_from_checkpoint=loop.resumed, threads=th.get_num_threads(),

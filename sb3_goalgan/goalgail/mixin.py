@@ -258,6 +258,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self._bc_hook: th.utils.hooks.RemovableHandle | None = None
         self._pending_demo: tuple[dict[str, th.Tensor], th.Tensor] | None = None
         self._sample_stats: dict[str, list[float]] = {key: [] for key in _SAMPLE_STATS}
+        #: What the last ``train`` call logged under ``train/`` (the learner's own losses included), keys without the
+        #: prefix: read by the benchmarks at each evaluation (SB3's logger clears its values at every dump).
+        self.last_train_stats: dict[str, float] = {}
         # Argument checks that do not need the env or the demonstrations (again in ``_setup_model``, for the
         # values ``load`` restores); the defaults are valid, so they pass when ``load`` builds an empty instance.
         self._check_arguments()
@@ -571,6 +574,8 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         for key, values in self._sample_stats.items():
             if values:
                 self.logger.record(f"train/{key}", np.mean(values))
+        self.last_train_stats = {key[len("train/"):]: float(value) for key, value in self.logger.name_to_value.items()
+                                 if key.startswith("train/") and np.isscalar(value)}
 
     def learn(
         self: SelfGoalGAIL,
@@ -612,7 +617,8 @@ class GoalGAILMixin(OffPolicyAlgorithm):
     # raised ``KeyError: 'policy.optimizer'``). Zips of the earlier layout (``discriminator.pth``) still load.
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_pending_demo", "_sample_stats"]
+        return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_pending_demo", "_sample_stats",
+                "last_train_stats"]
 
     def _discriminator_state(self) -> dict[str, Any]:
         assert self.discriminator is not None

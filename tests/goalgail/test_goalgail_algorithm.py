@@ -49,6 +49,8 @@ def test_learn_every_mode(mode: str, demos) -> None:
     model.learn(250)
     logged = model.logger.name_to_value
     assert model.num_timesteps == 250 and "train/critic_loss" in logged
+    # the last train call's statistics outlive the logger's dump (the benchmarks read them at each evaluation)
+    assert model.last_train_stats == {k[len("train/"):]: float(v) for k, v in logged.items() if k.startswith("train/")}
     if mode in ("goalgail", "gail"):
         for key in ("disc_loss", "disc_acc_expert", "disc_acc_gen", "disc_entropy", "gail_reward_mean", "gail_weight"):
             assert np.isfinite(logged[f"train/{key}"]), key
@@ -101,6 +103,7 @@ def test_save_load_round_trip(tmp_path, demos) -> None:
     model.save(path)
     loaded = GoalGAIL.load(path, env=make_vec_env(ENV_ID, n_envs=1), device="cpu")
     assert loaded.mode == "goalgail" and loaded.disc_input == "s_a_g" and loaded.discriminator is not None
+    assert loaded.last_train_stats == {} and "disc_acc_gen" in model.last_train_stats  # a diagnostic, not saved
     env = make_vec_env(ENV_ID, n_envs=1, seed=9)
     obs = env.reset()
     for _ in range(5):
