@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from aggregate import aggregate, headline_table, load_groups
 from suites import PREDICTOR
+from targets import longest_goid_drought, stable, write_targets
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
 from sb3_goalgan.common.results import read_rows
@@ -118,21 +119,6 @@ def _curves(folder: str, metric: str) -> list[tuple[str, dict[str, Any], list[di
     return [(p, info, rows) for p, info, rows in _jobs(folder) if rows and metric in rows[0]]
 
 
-def longest_goid_drought(label_history: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
-                         below: float = 0.95) -> int:
-    """The most consecutive outer iterations with a GOID share of 0 while coverage (the last evaluation at or before
-    the iteration) was below ``below``: the Goal GAN issue's stall measure (target: at most 2)."""
-    longest = run = 0
-    for entry in label_history:
-        before = [r["coverage"] for r in rows if r["env_steps"] <= entry["env_steps"]]
-        if entry["goid"] <= 0.0 and (not before or before[-1] < below):
-            run += 1
-            longest = max(longest, run)
-        else:
-            run = 0
-    return longest
-
-
 def summary_table(folder: str, metric: str, threshold: float) -> str:
     """Markdown: one line per finished job. Curves oscillate from one evaluation to the next (a policy forgetting
     goals), so besides the final value: the best, the mean of the last three and the first step >= ``threshold``.
@@ -152,7 +138,7 @@ def summary_table(folder: str, metric: str, threshold: float) -> str:
                  f"{values[-1]:.3f}", f"{max(values):.3f}", f"{np.mean(values[-3:]):.3f}", first]
         if coverage:
             history = info.get("label_history") or []
-            cells += ["yes" if np.mean(values[-3:]) >= max(values) - 0.05 else "no",
+            cells += ["yes" if stable(values) else "no",
                       str(longest_goid_drought(history, rows)) if history else "-",
                       f"{info.get('labelling_share_of_env_steps', 0):.1%}",
                       f"{info.get('curriculum_share_of_train_time', 0):.1%}"]
@@ -221,7 +207,9 @@ def write_area(folder: str, area: str, metric: str) -> None:
     atomic_write_text(os.path.join(folder, "summary.md"), text)
     aggregate(folder, metric, **AGGREGATE[area])
     plots = plot_area(folder, area, metric) + goal_space_strips(folder)
-    print(f"{folder}: summary.md, aggregate.md/json, {len(plots)} plots")
+    verdicts = write_targets(folder, area)
+    print(f"{folder}: summary.md, aggregate.md/json, {len(plots)} plots, targets.md "
+          f"({sum(v.status == 'met' for v in verdicts)} of {len(verdicts)} met)")
 
 
 def write_readme(readme: str, results: str, areas: Sequence[str] = ("goalgan", "goalgail")) -> None:

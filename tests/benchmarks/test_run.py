@@ -390,7 +390,8 @@ def test_goalgail_job_end_to_end(bench, tmp_path, monkeypatch):
     # The learner's last train/ statistics before each evaluation after training (not at 0 env steps).
     assert [steps for steps, _ in summary["train_stats"]] == [100, 200]
     for _, stats in summary["train_stats"]:
-        assert {"critic_loss", "actor_loss", "disc_loss", "disc_acc_expert", "disc_acc_gen", "gail_weight"} <= set(stats)
+        assert {"critic_loss", "actor_loss", "disc_loss", "disc_acc_expert", "disc_acc_gen",
+                "gail_weight"} <= set(stats)
         assert 0.0 <= stats["disc_acc_expert"] <= 1.0 and 0.0 <= stats["disc_acc_gen"] <= 1.0
     zoo = shlex.split(summary["zoo_command"])
     assert zoo[:6] == ["python", "-m", "sb3_goalgan.zoo", "train", "--algo", "goalgail"]

@@ -1,0 +1,314 @@
+"""The open issues' targets checked on the finished jobs of a results area: each one **met**, **not met**, **not
+shown** (the data cannot decide it) or **not measured** (a job it needs has not finished), with the figure it rests
+on. Written as ``targets.md`` / ``targets.json`` beside ``summary.md`` by ``python benchmarks/run.py --summary``.
+
+Rules, so that a verdict is the same whoever reads the CSVs:
+
+- a mean over seeds is taken only once every seed the suite names has finished (more finished seeds are used too);
+- env steps to a threshold: a seed that never got there counts at its last step and is *censored*, so a mean with a
+  censored seed is a lower bound. A ratio "A <= r x B" is then decided in one direction only: A censored can still
+  prove "not met", B censored can still prove "met"; otherwise it is "not shown";
+- a value "at" an env-step count is each seed's curve interpolated there (as in ``aggregate.md``); a seed whose
+  curve ends before it has not been measured there.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from aggregate import Group, load_groups
+from suites import SUITES
+
+from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
+from sb3_goalgan.common.results import read_rows
+from sb3_goalgan.common.stats import bootstrap_ci
+
+MET, NOT_MET, NOT_SHOWN, NOT_MEASURED = "met", "not met", "not shown", "not measured"
+
+
+@dataclass
+class Verdict:
+    """One target: its wording, its status and the figure it rests on; ``issue``: set by the issue's list."""
+
+    target: str
+    status: str
+    figure: str
+    issue: int = 0
+
+
+Groups = dict[tuple[str, str, str], Group]
+
+
+def _of_issue(issue: int, verdicts: list[Verdict]) -> list[Verdict]:
+    for verdict in verdicts:
+        verdict.issue = issue
+    return verdicts
+
+
+def _file_env(env: str) -> str:
+    return env.replace("/", "_")
+
+
+def _group(groups: Groups, suite: str, env: str, method: str,
+           seeds: Sequence[int] | None = None) -> tuple[Group | None, str]:
+    """The finished group of ``method`` (``"<suite>/<method>"``: of another suite, e.g. a ``--tag`` variant) if every
+    one of ``seeds`` (default: its suite's) has finished, else ``(None, why)``."""
+    if "/" in method:
+        suite, method = method.split("/", 1)
+    wanted = set(SUITES[suite.split("-")[0]].seeds if seeds is None else seeds)
+    group = groups.get((suite, _file_env(env), method))
+    have = set(group.seeds) if group else set()
+    if not wanted <= have:
+        return None, f"{suite} {method}: seeds {sorted(have)} of {sorted(wanted)} finished"
+    return group, ""
+
+
+def _steps_to(group: Group, threshold: float) -> tuple[float, bool, str]:
+    """Mean env steps to ``threshold`` over the seeds, whether any seed is censored, and the figure's text."""
+    hits = group.steps_to(threshold)
+    mean = float(np.mean([s for s, _ in hits]))
+    censored = any(c for _, c in hits)
+    per_seed = ", ".join(f"{s / 1000:.0f}k{'+' if c else ''}" for s, c in hits)
+    return mean, censored, f"{'>= ' if censored else ''}{mean / 1000:.0f}k ({per_seed})"
+
+
+def steps_ratio(groups: Groups, suite: str, env: str, method: str, other: str, threshold: float,
+                at_most: float) -> Verdict:
+    """Target: env steps to ``threshold``, mean over seeds, ``method`` <= ``at_most`` x ``other``."""
+    target = f"{suite}: env steps to {threshold}, {method} <= {at_most:g}x {other}"
+    (a, why_a), (b, why_b) = _group(groups, suite, env, method), _group(groups, suite, env, other)
+    if a is None or b is None:
+        return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w))
+    (mean_a, cens_a, text_a), (mean_b, cens_b, text_b) = _steps_to(a, threshold), _steps_to(b, threshold)
+    ratio = mean_a / mean_b
+    figure = f"{method} {text_a} vs {other} {text_b}: {ratio:.2f}x"
+    if not cens_a and not cens_b:
+        status = MET if ratio <= at_most else NOT_MET
+    elif cens_a and not cens_b:  # the true ratio is larger than the one computed
+        status = NOT_MET if ratio > at_most else NOT_SHOWN
+    elif cens_b and not cens_a:  # the true ratio is smaller
+        status = MET if ratio <= at_most else NOT_SHOWN
+    else:
+        status = NOT_SHOWN
+    if status == NOT_SHOWN:
+        figure += " (a censored mean: the ratio is only bounded)"
+    return Verdict(target, status, figure)
+
+
+def _values_at(group: Group, steps: float) -> np.ndarray | None:
+    """Each seed's metric at ``steps`` (interpolated), or None if a seed's curve ends before it."""
+    if group.common_end < steps:
+        return None
+    return group.on_grid(np.array([float(steps)]))[:, 0]
+
+
+def _interval_text(values: np.ndarray) -> str:
+    low, high = bootstrap_ci(values)
+    return f"{np.mean(values):.3f} [{low:.3f}, {high:.3f}] ({', '.join(f'{v:.2f}' for v in values)})"
+
+
+def level_at(groups: Groups, suite: str, env: str, method: str, steps: float, at_least: float,
+             every_seed: bool = False, seeds: Sequence[int] | None = None) -> Verdict:
+    """Target: ``method``'s metric at ``steps`` >= ``at_least``, the mean over seeds or (``every_seed``) each seed's."""
+    what = "every seed" if every_seed else "mean"
+    target = f"{suite} {env}: {method} at {steps / 1000:.0f}k >= {at_least:g} ({what})"
+    group, why = _group(groups, suite, env, method, seeds)
+    values = None if group is None else _values_at(group, steps)
+    if values is None:
+        return Verdict(target, NOT_MEASURED, why or f"a seed ends before {steps / 1000:.0f}k")
+    ok = bool(np.all(values >= at_least)) if every_seed else bool(np.mean(values) >= at_least)
+    return Verdict(target, MET if ok else NOT_MET, _interval_text(values))
+
+
+def value_ratio_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float,
+                   at_least: float, seeds: Sequence[int] | None = None) -> Verdict:
+    """Target: ``method``'s mean at ``steps`` >= ``at_least`` x ``other``'s."""
+    target = f"{suite} {env}: {method} >= {at_least:g}x {other} at {steps / 1000:.0f}k"
+    (a, why_a), (b, why_b) = _group(groups, suite, env, method, seeds), _group(groups, suite, env, other, seeds)
+    va = None if a is None else _values_at(a, steps)
+    vb = None if b is None else _values_at(b, steps)
+    if va is None or vb is None:
+        return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w) or "a curve ends early")
+    ratio = float(np.mean(va) / np.mean(vb)) if np.mean(vb) > 0 else float("inf")
+    return Verdict(target, MET if ratio >= at_least else NOT_MET,
+                   f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {ratio:.1f}x")
+
+
+def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float) -> Verdict:
+    """A comparison the issue asks to *report* (no threshold): met once both are measured; the figure says whether
+    the 95% intervals separate."""
+    target = f"{suite} {env}: {method} vs {other} at {steps / 1000:.0f}k reported"
+    (a, why_a), (b, why_b) = _group(groups, suite, env, method), _group(groups, suite, env, other)
+    va = None if a is None else _values_at(a, steps)
+    vb = None if b is None else _values_at(b, steps)
+    if va is None or vb is None:
+        return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w) or "a curve ends early")
+    (la, ha), (lb, hb) = bootstrap_ci(va), bootstrap_ci(vb)
+    verdict = (f"{method if np.mean(va) > np.mean(vb) else other} ahead (intervals separate)"
+               if ha < lb or hb < la else "not separated")
+    return Verdict(target, MET, f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {verdict}")
+
+
+def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], target: str) -> Verdict:
+    """Target: every one of ``methods`` finished on its suite's seeds (a table the issue asks for)."""
+    missing = [why for m in methods for g, why in [_group(groups, suite, env, m)] if g is None]
+    return Verdict(target, NOT_MEASURED if missing else MET,
+                   "; ".join(missing) or f"{', '.join(methods)}: every seed finished")
+
+
+def with_issue_options(info: dict[str, Any]) -> bool:
+    """Whether a Goal GAN job ran with the Goal GAN issue's curriculum (success-model labels, stall push, goal
+    replay: ``suites.PREDICTOR``) rather than an earlier setting."""
+    kwargs = info.get("callback_kwargs") or {}
+    return kwargs.get("label_source") == "predictor" and bool(kwargs.get("stall_patience")) \
+        and bool(kwargs.get("replay_old_fraction"))
+
+
+def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
+    """(job, summary, rows) of every finished Goal GAN job of a suite's own settings or of its ``-predictor`` tag
+    (the suite with ``--overrides`` :data:`suites.PREDICTOR`) that ran with the issue's curriculum options, or
+    (``issue_options=False``) without them. Other ``--tag`` variants are one-off experiments (each in the results
+    README), not what the targets are about."""
+    out = []
+    for json_path in sorted(glob.glob(os.path.join(folder, "*__goalgan__s*.json"))):
+        suite, _, tag = os.path.basename(json_path).split("__")[0].partition("-")
+        csv_path = json_path[: -len(".json")] + ".csv"
+        if (suite not in SUITES or SUITES[suite].kind != "curriculum" or tag not in ("", "predictor")
+                or not os.path.exists(csv_path)):
+            continue
+        info = read_json(json_path)
+        if with_issue_options(info) == issue_options:
+            out.append((os.path.basename(csv_path)[: -len(".csv")], info, read_rows(csv_path)))
+    return out
+
+
+def per_job(folder: str, target: str, failed: Any) -> list[Verdict]:
+    """A target on every Goal GAN job, one verdict for the jobs with the issue's curriculum options and one for the
+    others: ``failed(summary, rows)`` is None where a job meets it, else its figure."""
+    out = []
+    for issue_options, which in ((True, "the issue's curriculum options"), (False, "earlier settings")):
+        jobs = _goalgan_jobs(folder, issue_options)
+        if not jobs:
+            out.append(Verdict(f"{target}, {which}", NOT_MEASURED, "no finished Goal GAN job"))
+            continue
+        misses = [f"{job} ({why})" for job, info, rows in jobs for why in [failed(info, rows)] if why is not None]
+        figure = f"{len(jobs) - len(misses)} of {len(jobs)} jobs" + (": misses " + "; ".join(misses) if misses else "")
+        out.append(Verdict(f"{target}, {which}", NOT_MET if misses else MET, figure))
+    return out
+
+
+def longest_goid_drought(label_history: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                         below: float = 0.95) -> int:
+    """The most consecutive outer iterations with a GOID share of 0 while coverage (the last evaluation at or before
+    the iteration) was below ``below``: the Goal GAN issue's stall measure (target: at most 2)."""
+    longest = run = 0
+    for entry in label_history:
+        before = [r["coverage"] for r in rows if r["env_steps"] <= entry["env_steps"]]
+        if entry["goid"] <= 0.0 and (not before or before[-1] < below):
+            run += 1
+            longest = max(longest, run)
+        else:
+            run = 0
+    return longest
+
+
+def stable(values: Sequence[float]) -> bool:
+    """The Goal GAN issue's stability measure: the mean of the last 3 evaluations >= the best - 0.05."""
+    return float(np.mean(values[-3:])) >= max(values) - 0.05
+
+
+def _unstable(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
+    values = [r["coverage"] for r in rows]
+    return None if stable(values) else f"best {max(values):.2f}, last 3 {np.mean(values[-3:]):.2f}"
+
+
+def _stalled(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
+    run = longest_goid_drought(info.get("label_history") or [], rows)
+    return None if run <= 2 else f"{run} GOID-0 iterations in a row"
+
+
+def _costly(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
+    steps, time = info.get("labelling_share_of_env_steps", 0.0), info.get("curriculum_share_of_train_time", 0.0)
+    return None if steps <= 0.15 and time <= 0.15 else f"{steps:.0%} of env steps, {time:.0%} of train time"
+
+
+def goalgan_targets(folder: str) -> list[Verdict]:
+    """The Goal GAN issue's (#13) targets."""
+    groups = load_groups(folder, "coverage", finished_only=True)
+    out = [steps_ratio(groups, suite, env, "goalgan", "uniform", 0.9, 0.5)
+           for suite, env in (("medium_sac", "PointMaze_Medium-v3"), ("large_sac", "PointMaze_Large-v3"),
+                              ("antumaze_sac", "AntMaze_UMaze-v5"))]
+    # umaze_sac_neg "again with the new labelling": the success-model variant's Goal GAN vs the suite's baselines.
+    for suite, env, goalgan in (("umaze_sac_neg", "PointMaze_UMaze-v3", "umaze_sac_neg-predictor/goalgan"),
+                                ("medium_sac", "PointMaze_Medium-v3", "goalgan"),
+                                ("large_sac", "PointMaze_Large-v3", "goalgan")):
+        out += [steps_ratio(groups, suite, env, goalgan, other, 0.9, 1.0) for other in ("uniform_feasible", "mega")]
+    out += [
+        *per_job(folder, "stability: on every Goal GAN job the mean of the last 3 evaluations >= best - 0.05",
+                 _unstable),
+        *per_job(folder, "no stall: GOID share 0 for at most 2 consecutive iterations while coverage < 0.95",
+                 _stalled),
+        *per_job(folder, "curriculum cost <= 15% of env steps and <= 15% of training wall time", _costly),
+    ]
+    out += [level_at(groups, "pointmass", f"sb3_goalgan/PointMass{n}D-v0", "goalgan", 500_000, 0.95)
+            for n in (2, 3, 4)]
+    out.append(level_at(groups, "umaze_trpo", "PointMaze_UMaze-v3", "goalgan", 350_000, 0.95))
+    return _of_issue(13, out)
+
+
+def _throughput(folder: str, suite: str, what: str) -> list[Verdict]:
+    paths = sorted(glob.glob(os.path.join(folder, f"{suite}__*__s0.json")))
+    speed, memory = f"throughput {what} >= 1.0x at the default rows", f"peak memory {what} <= 1.2x"
+    if not paths:
+        return [Verdict(speed, NOT_MEASURED, f"no {suite} job"), Verdict(memory, NOT_MEASURED, "")]
+    ratio = read_json(paths[0])["ratios"]["goalgail/sb3"]
+    source = f"`{os.path.basename(paths[0])}`"
+    return [Verdict(speed, MET if ratio["ratio"] >= 1.0 else NOT_MET, f"{ratio['ratio']:.2f}x ({source})"),
+            Verdict(memory, MET if ratio["memory_ratio"] <= 1.2 else NOT_MET,
+                    f"{ratio['memory_ratio']:.2f}x ({source})")]
+
+
+def goalgail_targets(folder: str) -> list[Verdict]:
+    """The goalGAIL issue's (#14) targets."""
+    groups = load_groups(folder, "success_rate", finished_only=True)
+    pnp, push = "FetchPickAndPlace-v4", "FetchPush-v4"
+    out = [
+        level_at(groups, "expert", pnp, "goalgail", 200_000, 0.8, every_seed=True),
+        level_at(groups, "expert", pnp, "goalgail", 200_000, 0.9),
+        all_finished(groups, "expert", pnp, ["goalgail", "goalgail_const", "goalgail_nodisc", "goalgail_norelabel",
+                                             "gail_const"], "the ablation table (expert demos), seeds 0 1 2"),
+        all_finished(groups, "noisy", pnp, ["goalgail", "her_bc"], "the ablation table (noisy expert), seeds 0 1 2"),
+        level_at(groups, "expert_tqc", pnp, "goalgail_tqc", 200_000, 0.9),
+        value_ratio_at(groups, "expert_tqc", pnp, "goalgail_tqc", "tqc_her", 200_000, 3.0),
+        # FetchPush: seeds 0 1, as the issue asks (the expert suite's default is 0 1 2).
+        level_at(groups, "expert", push, "goalgail", 200_000, 0.8, seeds=(0, 1)),
+        value_ratio_at(groups, "expert", push, "goalgail", "her", 200_000, 3.0, seeds=(0, 1)),
+        compared_at(groups, "noisy", pnp, "goalgail", "her_bc", 200_000),
+        *_throughput(folder, "throughput", "vs SB3 DDPG + HER"),
+        *_throughput(folder, "throughput_tqc", "vs sb3-contrib TQC + HER"),
+    ]
+    return _of_issue(14, out)
+
+
+TARGETS = {"goalgan": goalgan_targets, "goalgail": goalgail_targets}
+
+
+def markdown(verdicts: Sequence[Verdict]) -> str:
+    lines = ["| issue | target | status | figure |", "|---|---|---|---|"]
+    lines += [f"| #{v.issue} | {v.target} | **{v.status}** | {v.figure} |" for v in verdicts]
+    return "\n".join(lines) + "\n"
+
+
+def write_targets(folder: str, area: str) -> list[Verdict]:
+    """``targets.md`` and ``targets.json`` of ``folder`` (the results of ``area``)."""
+    verdicts = TARGETS[area](folder)
+    head = ("Generated by `python benchmarks/run.py --summary` from the finished jobs here; the rules are in "
+            "`benchmarks/targets.py`.\n\n")
+    atomic_write_text(os.path.join(folder, "targets.md"), head + markdown(verdicts))
+    atomic_write_json(os.path.join(folder, "targets.json"), [asdict(v) for v in verdicts])
+    return verdicts
