@@ -154,9 +154,10 @@ def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, s
     return Verdict(target, MET, f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {verdict}")
 
 
-def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], target: str) -> Verdict:
-    """Target: every one of ``methods`` finished on its suite's seeds (a table the issue asks for)."""
-    missing = [why for m in methods for g, why in [_group(groups, suite, env, m)] if g is None]
+def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], target: str,
+                 seeds: Sequence[int] | None = None) -> Verdict:
+    """Target: every one of ``methods`` finished on ``seeds`` (default: its suite's): a table the issue asks for."""
+    missing = [why for m in methods for g, why in [_group(groups, suite, env, m, seeds)] if g is None]
     return Verdict(target, NOT_MEASURED if missing else MET,
                    "; ".join(missing) or f"{', '.join(methods)}: every seed finished")
 
@@ -286,6 +287,8 @@ def goalgail_targets(folder: str) -> list[Verdict]:
         level_at(groups, "expert_tqc", pnp, "goalgail_tqc", 200_000, 0.9),
         value_ratio_at(groups, "expert_tqc", pnp, "goalgail_tqc", "tqc_her", 200_000, 3.0),
         # FetchPush: seeds 0 1, as the issue asks (the expert suite's default is 0 1 2).
+        all_finished(groups, "expert", push, ["goalgail", "her", "her_bc"], "FetchPush runs: goalgail, her, her_bc, "
+                     "seeds 0 1", seeds=(0, 1)),
         level_at(groups, "expert", push, "goalgail", 200_000, 0.8, seeds=(0, 1)),
         value_ratio_at(groups, "expert", push, "goalgail", "her", 200_000, 3.0, seeds=(0, 1)),
         compared_at(groups, "noisy", pnp, "goalgail", "her_bc", 200_000),

@@ -128,6 +128,8 @@ def test_write_targets_reads_the_throughput_ratios(targets, tmp_path):
     assert by_target["throughput vs SB3 DDPG + HER >= 1.0x at the default rows"].status == "met"
     assert by_target["peak memory vs SB3 DDPG + HER <= 1.2x"].status == "not met"
     assert by_target["throughput vs sb3-contrib TQC + HER >= 1.0x at the default rows"].status == "not measured"
+    pushes = by_target["FetchPush runs: goalgail, her, her_bc, seeds 0 1"]
+    assert pushes.status == "not measured" and "expert her_bc: seeds [] of [0, 1] finished" in pushes.figure
     text = open(os.path.join(folder, "targets.md")).read()
     assert "| #14 | peak memory vs SB3 DDPG + HER <= 1.2x | **not met** | 1.30x" in text
     with open(os.path.join(folder, "targets.json")) as f:
