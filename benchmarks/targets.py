@@ -125,15 +125,22 @@ def level_at(groups: Groups, suite: str, env: str, method: str, steps: float, at
     return Verdict(target, MET if ok else NOT_MET, _interval_text(values))
 
 
+def _pair_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float,
+             seeds: Sequence[int] | None = None) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """Both methods' per-seed values at ``steps`` (None where not measured there) and why one is missing."""
+    (a, why_a), (b, why_b) = _group(groups, suite, env, method, seeds), _group(groups, suite, env, other, seeds)
+    va = None if a is None else _values_at(a, steps)
+    vb = None if b is None else _values_at(b, steps)
+    return va, vb, "; ".join(w for w in (why_a, why_b) if w) or f"a curve ends before {steps / 1000:.0f}k"
+
+
 def value_ratio_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float,
                    at_least: float, seeds: Sequence[int] | None = None) -> Verdict:
     """Target: ``method``'s mean at ``steps`` >= ``at_least`` x ``other``'s."""
     target = f"{suite} {env}: {method} >= {at_least:g}x {other} at {steps / 1000:.0f}k"
-    (a, why_a), (b, why_b) = _group(groups, suite, env, method, seeds), _group(groups, suite, env, other, seeds)
-    va = None if a is None else _values_at(a, steps)
-    vb = None if b is None else _values_at(b, steps)
+    va, vb, why = _pair_at(groups, suite, env, method, other, steps, seeds)
     if va is None or vb is None:
-        return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w) or "a curve ends early")
+        return Verdict(target, NOT_MEASURED, why)
     ratio = float(np.mean(va) / np.mean(vb)) if np.mean(vb) > 0 else float("inf")
     return Verdict(target, MET if ratio >= at_least else NOT_MET,
                    f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {ratio:.1f}x")
@@ -143,11 +150,9 @@ def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, s
     """A comparison the issue asks to *report* (no threshold): met once both are measured; the figure says whether
     the 95% intervals separate."""
     target = f"{suite} {env}: {method} vs {other} at {steps / 1000:.0f}k reported"
-    (a, why_a), (b, why_b) = _group(groups, suite, env, method), _group(groups, suite, env, other)
-    va = None if a is None else _values_at(a, steps)
-    vb = None if b is None else _values_at(b, steps)
+    va, vb, why = _pair_at(groups, suite, env, method, other, steps)
     if va is None or vb is None:
-        return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w) or "a curve ends early")
+        return Verdict(target, NOT_MEASURED, why)
     (la, ha), (lb, hb) = bootstrap_ci(va), bootstrap_ci(vb)
     verdict = (f"{method if np.mean(va) > np.mean(vb) else other} ahead (intervals separate)"
                if ha < lb or hb < la else "not separated")
