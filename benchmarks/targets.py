@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from aggregate import Group, load_groups
+from aggregate import Group, _interval, load_groups, separated
 from suites import SUITES
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
@@ -146,16 +146,16 @@ def value_ratio_at(groups: Groups, suite: str, env: str, method: str, other: str
                    f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {ratio:.1f}x")
 
 
-def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float) -> Verdict:
+def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, steps: float,
+                seeds: Sequence[int] | None = None) -> Verdict:
     """A comparison the issue asks to *report* (no threshold): met once both are measured; the figure says whether
     the 95% intervals separate."""
     target = f"{suite} {env}: {method} vs {other} at {steps / 1000:.0f}k reported"
-    va, vb, why = _pair_at(groups, suite, env, method, other, steps)
+    va, vb, why = _pair_at(groups, suite, env, method, other, steps, seeds)
     if va is None or vb is None:
         return Verdict(target, NOT_MEASURED, why)
-    (la, ha), (lb, hb) = bootstrap_ci(va), bootstrap_ci(vb)
     verdict = (f"{method if np.mean(va) > np.mean(vb) else other} ahead (intervals separate)"
-               if ha < lb or hb < la else "not separated")
+               if separated(_interval(va), _interval(vb)) else "not separated")
     return Verdict(target, MET, f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {verdict}")
 
 

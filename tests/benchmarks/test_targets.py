@@ -84,6 +84,8 @@ def test_levels_and_ratios_at_a_step(targets, tmp_path):
     assert targets.level_at(groups, "expert", env, "goalgail", 200_000, 0.8).status == "not measured"  # seed 2
     ratio = targets.value_ratio_at(groups, "expert", env, "goalgail", "her", 200_000, 3.0, seeds=(0, 1))
     assert ratio.status == "met" and ratio.figure.endswith("3.6x")  # 0.91 vs 0.25
+    compared = targets.compared_at(groups, "expert", env, "goalgail", "her", 200_000, seeds=(0, 1))
+    assert compared.status == "met" and "goalgail ahead (intervals separate)" in compared.figure
     assert targets.value_ratio_at(groups, "expert", env, "goalgail", "her", 200_000, 5.0, seeds=(0, 1)).status \
         == "not met"
 
