@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
+from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
 from sb3_goalgan.common.results import read_rows
 from sb3_goalgan.common.stats import bootstrap_ci
 
@@ -69,6 +69,17 @@ class Group:
             end = int(horizon) if horizon is not None else int(steps[-1])
             out.append((int(steps[hit[0]]), False) if len(hit) else (end, True))
         return out
+
+
+def finished_jobs(folder: str, pattern: str = "*__s*.json") -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
+    """(csv path, summary, rows) of every finished job of ``folder`` whose summary JSON matches ``pattern``: a job
+    is finished once its JSON (written when it ends) exists beside its CSV."""
+    out = []
+    for json_path in sorted(glob.glob(os.path.join(folder, pattern))):
+        csv_path = json_path[: -len(".json")] + ".csv"
+        if os.path.exists(csv_path):
+            out.append((csv_path, read_json(json_path), read_rows(csv_path)))
+    return out
 
 
 def load_groups(folder: str, metric: str, finished_only: bool = False) -> dict[tuple[str, str, str], Group]:

@@ -13,12 +13,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from aggregate import aggregate, headline_table, load_groups
+from aggregate import aggregate, finished_jobs, headline_table, load_groups
 from suites import PREDICTOR
 from targets import longest_goid_drought, stable, write_targets
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
-from sb3_goalgan.common.results import read_rows
 
 _RUN = "python benchmarks/run.py"
 _PREDICTOR_JSON = json.dumps(PREDICTOR)
@@ -104,19 +103,10 @@ AGGREGATE = {"goalgan": dict(every=50_000, thresholds=[0.9, 0.95]),
              "goalgail": dict(every=10_000, thresholds=[0.6, 0.8, 0.9])}
 
 
-def _jobs(folder: str) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
-    """(csv path, summary, rows) of every finished job (a CSV with its JSON) in ``folder``."""
-    out = []
-    for json_path in sorted(glob.glob(os.path.join(folder, "*__s*.json"))):
-        csv_path = json_path[: -len(".json")] + ".csv"
-        if os.path.exists(csv_path):
-            out.append((csv_path, read_json(json_path), read_rows(csv_path)))
-    return out
-
-
 def _curves(folder: str, metric: str) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
-    """:func:`_jobs` whose rows are of ``metric`` (an area may hold other suites', e.g. throughput's)."""
-    return [(p, info, rows) for p, info, rows in _jobs(folder) if rows and metric in rows[0]]
+    """:func:`aggregate.finished_jobs` whose rows are of ``metric`` (an area may hold other suites', e.g.
+    throughput's)."""
+    return [(p, info, rows) for p, info, rows in finished_jobs(folder) if rows and metric in rows[0]]
 
 
 def summary_table(folder: str, metric: str, threshold: float) -> str:

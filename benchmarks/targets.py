@@ -21,11 +21,10 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from aggregate import Group, _interval, load_groups, separated
+from aggregate import Group, _interval, finished_jobs, load_groups, separated
 from suites import SUITES
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
-from sb3_goalgan.common.results import read_rows
 from sb3_goalgan.common.stats import bootstrap_ci
 
 MET, NOT_MET, NOT_SHOWN, NOT_MEASURED = "met", "not met", "not shown", "not measured"
@@ -181,15 +180,11 @@ def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str,
     (``issue_options=False``) without them. Other ``--tag`` variants are one-off experiments (each in the results
     README), not what the targets are about."""
     out = []
-    for json_path in sorted(glob.glob(os.path.join(folder, "*__goalgan__s*.json"))):
-        suite, _, tag = os.path.basename(json_path).split("__")[0].partition("-")
-        csv_path = json_path[: -len(".json")] + ".csv"
-        if (suite not in SUITES or SUITES[suite].kind != "curriculum" or tag not in ("", "predictor")
-                or not os.path.exists(csv_path)):
-            continue
-        info = read_json(json_path)
-        if with_issue_options(info) == issue_options:
-            out.append((os.path.basename(csv_path)[: -len(".csv")], info, read_rows(csv_path)))
+    for csv_path, info, rows in finished_jobs(folder, "*__goalgan__s*.json"):
+        suite, _, tag = os.path.basename(csv_path).split("__")[0].partition("-")
+        if (suite in SUITES and SUITES[suite].kind == "curriculum" and tag in ("", "predictor")
+                and with_issue_options(info) == issue_options):
+            out.append((os.path.basename(csv_path)[: -len(".csv")], info, rows))
     return out
 
 
