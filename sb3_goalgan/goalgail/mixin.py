@@ -77,7 +77,7 @@ WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
 # Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
 _OWN_BUFFER_KWARGS = ("demo_batch_size", "demo_relabel_prob")
 # Per-call training statistics, recorded as ``train/<name>`` at the end of ``train``.
-_SAMPLE_STATS = ("gail_reward_mean", "bc_loss", "bc_q_filter_accept")
+_SAMPLE_STATS = ("gail_reward_mean", "bc_loss", "bc_q_filter_accept", "target_q_clipped")
 
 
 def _fused_adam_available(device: th.device) -> bool:
@@ -156,6 +156,13 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         (Q-filtered) of ||pi(s) - a_demo||^2 (Nair et al. use lambda_2 = 1 / N_D, hence the normalisation)
     :param bc_q_filter: Only clone demo actions the critic rates higher than the policy's, Q(s, a_demo) >
         Q(s, pi(s)) (Nair et al.'s Q-filter)
+    :param target_q_clip: ``(low, high)``, either may be None: clamp the target critic's values to this range
+        before the learner builds its TD target ``r + gamma * Q'(s', a')``, HER's target clipping (Andrychowicz et
+        al. 2017; the released goalGAIL code clips the target too). With the env's -1 / 0 reward and ``f(D) <= 0``
+        (``log_d``) every return is <= 0, so ``(None, 0.0)`` only removes values no policy can reach: without it a
+        critic can bootstrap its own over-estimate of the actor's actions upwards (the deadly triad) far above 0.
+        It acts on every learner's target critic (a forward hook; SAC / TQC then subtract their entropy term);
+        ``train/target_q_clipped`` logs the share of target values it clamped. None (default): no clipping
     :param kwargs: The learner's own keyword arguments (all keep their meaning and default). One difference in
         ``policy_kwargs``: without ``optimizer_kwargs`` the actor's and critic's Adam (and the discriminator's)
         use PyTorch's fused implementation on CPU / CUDA, the same update in one kernel per step (timings:
@@ -205,6 +212,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         anneal_every: int = 1000,
         bc_weight: float = 1.0,
         bc_q_filter: bool = True,
+        target_q_clip: Sequence[float | None] | None = None,
         **kwargs: Any,
     ):
         init_setup_model = kwargs.pop("_init_setup_model", True)
@@ -252,10 +260,12 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self.anneal_every = anneal_every
         self.bc_weight = bc_weight
         self.bc_q_filter = bc_q_filter
+        self.target_q_clip = None if target_q_clip is None else tuple(target_q_clip)
         self.discriminator: GoalDiscriminator | None = None
         # Set up by ``_setup_model`` (not saved): the BC hook's handle, the demo rows of the last sampled batch
         # (for the BC term), and the statistics of the current ``train`` call.
         self._bc_hook: th.utils.hooks.RemovableHandle | None = None
+        self._target_q_hook: th.utils.hooks.RemovableHandle | None = None
         self._pending_demo: tuple[dict[str, th.Tensor], th.Tensor] | None = None
         self._sample_stats: dict[str, list[float]] = {key: [] for key in _SAMPLE_STATS}
         #: What the last ``train`` call logged under ``train/`` (the learner's own losses included), keys without the
@@ -319,6 +329,16 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         _check_number("gail_weight", self.gail_weight, 0.0, 1.0 if self.gail_reward_combine == "mix" else None)
         _check_number("gail_weight_decay", self.gail_weight_decay, 0.0, 1.0, low_open=True)
         _check_number("bc_weight", self.bc_weight, 0.0)
+        if self.target_q_clip is not None:
+            self.target_q_clip = tuple(self.target_q_clip)  # (``load`` gives back the list SB3's JSON stored)
+            if len(self.target_q_clip) != 2:
+                raise ValueError(f"target_q_clip must be (low, high), got {self.target_q_clip!r}")
+            low, high = self.target_q_clip
+            for name, bound in (("target_q_clip[0]", low), ("target_q_clip[1]", high)):
+                if bound is not None:
+                    _check_number(name, bound, -math.inf)
+            if low is not None and high is not None and not low < high:
+                raise ValueError(f"target_q_clip must have low < high, got {self.target_q_clip!r}")
 
     def _check_setup(self) -> None:
         """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
@@ -417,6 +437,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self._sample_stats = {key: [] for key in _SAMPLE_STATS}
         # The BC term joins the gradient of the learner's actor loss just before its optimiser step.
         self._bc_hook = self.actor.optimizer.register_step_pre_hook(self._add_bc_gradient) if self.uses_bc else None
+        # The target clipping acts where every learner computes Q'(s', a'): the target critic's forward.
+        self._target_q_hook = (self.critic_target.register_forward_hook(self._clip_target_q)
+                               if self.target_q_clip is not None else None)
         self._connect_buffer()
 
     def _connect_buffer(self) -> None:
@@ -549,6 +572,17 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self._sample_stats["bc_loss"].append(loss.item())
         self._sample_stats["bc_q_filter_accept"].append(accepted)
 
+    def _clip_target_q(self, module: nn.Module, inputs: Any, output: th.Tensor | tuple[th.Tensor, ...]) -> Any:
+        """Forward hook of ``critic_target``: its values clamped to ``target_q_clip`` (a tensor for TQC's
+        quantiles, a tuple of one tensor per critic for DDPG / TD3 / SAC)."""
+        assert self.target_q_clip is not None
+        low, high = self.target_q_clip
+        values = output if isinstance(output, tuple) else (output,)
+        clipped = tuple(q.clamp(min=low, max=high) for q in values)
+        n_changed = sum(int((c != q).sum()) for c, q in zip(clipped, values))
+        self._sample_stats["target_q_clipped"].append(n_changed / max(sum(q.numel() for q in values), 1))
+        return clipped if isinstance(output, tuple) else clipped[0]
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """The discriminator updates due in this call, then the learner's own ``train`` on batches of
         ``batch_size`` agent rows plus the demo rows (rewards and BC term added by the hooks), then logging.
@@ -617,8 +651,8 @@ class GoalGAILMixin(OffPolicyAlgorithm):
     # raised ``KeyError: 'policy.optimizer'``). Zips of the earlier layout (``discriminator.pth``) still load.
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_pending_demo", "_sample_stats",
-                "last_train_stats"]
+        return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_target_q_hook", "_pending_demo",
+                "_sample_stats", "last_train_stats"]
 
     def _discriminator_state(self) -> dict[str, Any]:
         assert self.discriminator is not None

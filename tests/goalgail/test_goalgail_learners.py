@@ -293,6 +293,49 @@ def test_save_load_keeps_discriminator_demos_and_learner_parts(cls: type[GoalGAI
         others[0].load(path, env=venv, device="cpu")
 
 
+def _shift_target_critic(model: GoalGAILMixin, by: float) -> Any:
+    """Add ``by`` to every value the target critic returns, before any other forward hook (so before the clip)."""
+
+    def shift(module: Any, inputs: Any, output: Any) -> Any:
+        return tuple(q + by for q in output) if isinstance(output, tuple) else output + by
+
+    return model.critic_target.register_forward_hook(shift, prepend=True)
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
+def test_target_q_clip_bounds_the_learners_own_target(cls: type[GoalGAILMixin], tmp_path) -> None:
+    venv = _venv()
+    model = _model(cls, "goalgail", venv, target_q_clip=(-1.0, 0.0)).learn(30)
+    assert 0.0 <= model.logger.name_to_value["train/target_q_clipped"] <= 1.0
+    obs = {key: th.as_tensor(value, dtype=th.float32) for key, value in venv.reset().items()}
+    actions = th.zeros((1, *venv.action_space.shape))
+    for by, bound in ((100.0, 0.0), (-100.0, -1.0)):
+        handle = _shift_target_critic(model, by)
+        with th.no_grad():
+            values = model.critic_target(obs, actions)
+        assert all(th.all(q == bound) for q in (values if isinstance(values, tuple) else (values,)))
+        # the learner's own train goes through the hook: every target value it bootstrapped from was clamped
+        model.train(gradient_steps=2, batch_size=model.batch_size)
+        assert model.logger.name_to_value["train/target_q_clipped"] == 1.0
+        handle.remove()
+    model.save(tmp_path / "model.zip")
+    loaded = cls.load(tmp_path / "model.zip", env=venv, device="cpu")
+    assert loaded.target_q_clip == (-1.0, 0.0)
+    handle = _shift_target_critic(loaded, 100.0)
+    with th.no_grad():
+        values = loaded.critic_target(obs, actions)
+    assert all(th.all(q == 0.0) for q in (values if isinstance(values, tuple) else (values,)))
+    # without the option no hook is set: the same shift passes through
+    plain = _model(cls, "goalgail", venv)
+    _shift_target_critic(plain, 100.0)
+    with th.no_grad():
+        values = plain.critic_target(obs, actions)
+    assert all(th.all(q > 50.0) for q in (values if isinstance(values, tuple) else (values,)))
+    for bad, match in (((0.0, -1.0), "low < high"), ((0.0,), r"\(low, high\)"), ((None, float("nan")), "finite")):
+        with pytest.raises(ValueError, match=match):
+            _model(cls, "goalgail", venv, target_q_clip=bad)
+
+
 # ---------------------------------------------------------------------------------------------- 6. FetchReach
 ENV_ID = "FetchReach-v4"
 
