@@ -85,14 +85,20 @@ PointMaze_Medium-v3:
   n_timesteps: !!float 3e5
   env_kwargs: {continuing_task: False, max_episode_steps: 600}
 
+# The large maze and the Ant train every 4th env step (one gradient step each, a quarter per env step) on half a
+# million steps: at one gradient step per env step SAC + HER runs ~14-27 env steps/s on this project's 2-core
+# machines, so 1M steps would take 10-20 h, and a job must finish inside one ~3 h session (its checkpoints do not
+# outlive the machine). Every method of a suite shares these settings.
 PointMaze_Large-v3:
   <<: *maze
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 5e5
+  train_freq: 4
   env_kwargs: {continuing_task: False, max_episode_steps: 800}
 
 AntMaze_UMaze-v5: &antmaze
   <<: *maze
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 5e5
+  train_freq: 4
   env_kwargs: {continuing_task: False, max_episode_steps: 700}
 
 AntMaze_Open-v5: *antmaze

@@ -72,6 +72,9 @@ def test_larger_suites_keep_the_envs_horizon_and_give_goalgan_alone_the_new_labe
             assert kwargs["env_kwargs"] == {"continuing_task": False, "max_episode_steps": horizon}, (suite, method)
             callback = kwargs["callback_kwargs"]
             new_labels = suite.endswith("_sac") and method == "goalgan"
+            if suite in ("large_sac", "antumaze_sac", "antopen_sac"):  # sized to finish inside one session
+                assert kwargs["learner_kwargs"]["train_freq"] == 4, (suite, method)
+                assert SUITES[suite].steps == entry.n_timesteps == 500_000, (suite, method)
             assert (callback.get("label_source") == "predictor") == new_labels, (suite, method)
             assert (callback.get("replay_old_fraction", 0.0) > 0) == new_labels, (suite, method)
 
@@ -116,7 +119,11 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
         for key, value in learner.items():
             if key in ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"):
                 continue
-            assert getattr(model, key) == value, key
+            actual = getattr(model, key)
+            if key == "train_freq":  # SB3 turns 4 or (4, "step") into TrainFreq(4, STEP)
+                value = tuple(value) if isinstance(value, (list, tuple)) else (value, "step")
+                actual = (actual.frequency, actual.unit.value)
+            assert actual == value, key
         assert model.policy_kwargs["net_arch"] == learner["policy_kwargs"]["net_arch"]
         if "replay_buffer_kwargs" in learner:
             assert type(model.replay_buffer).__name__ == "HerReplayBuffer"
