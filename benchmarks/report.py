@@ -159,7 +159,7 @@ def plot_area(folder: str, area: str, metric: str) -> list[str]:
             reference = {"noisy expert": float(np.mean(expert))}
         out = os.path.join(folder, f"{suite}__{env}.png")
         fig = plot_curves(paths, metric=metric, out=out, reference=reference, band="ci95",
-                          title=f"{env} ({suite}): {metric} vs env steps, mean and 95% interval over seeds")
+                          title=f"{env} ({suite}): {metric} vs env steps\nmean and 95% interval over seeds")
         plt.close(fig)
         written.append(out)
     return written
