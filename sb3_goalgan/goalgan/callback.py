@@ -8,7 +8,8 @@ Every outer iteration (``steps_per_iteration`` env steps of the learner):
    :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`);
 2. train the GAN on the labelled goals (skipped, and logged, when no goal is GOID: normal early and late);
 3. add GOID goals to the goal buffer (de-duplicated by ``coll_eps``);
-4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds) and 1/3 from the
+4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds or reflected back inside:
+   ``out_of_bounds``) and 1/3 from the
    buffer, and push it to every env copy with ``env_method("set_goals", ...)``.
 
 Observers (a goal-space picture per iteration, extra logs) subscribe with
@@ -17,7 +18,9 @@ Observers (a goal-space picture per iteration, extra logs) subscribe with
 
 Opt-in additions: when the GOID share stays low (``stall_patience``), the next set is rejection-sampled on the
 success model from widely perturbed GAN / buffer goals, so that the curriculum keeps moving toward unsolved goals;
-``replay_old_fraction`` keeps a share of old, mastered goals in every set against forgetting.
+``replay_old_fraction`` keeps a share of old, mastered goals in every set against forgetting; when the goals found
+so far stop spreading although they stay GOID (``frontier_patience``), part of every set is pushed outward from the
+sparse rim of the goal buffer.
 
 How each set is chosen is the method's :class:`~sb3_goalgan.goalgan.samplers.GoalSampler` (one class per method,
 registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run through the same loop, chosen by
@@ -45,6 +48,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_goalgan.goalgan.frontier import OUT_OF_BOUNDS, lattice_cells, outermost, touched_cells
 from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
 from sb3_goalgan.goalgan.labels import (
@@ -142,6 +146,19 @@ class GoalGANCallback(BaseCallback):
     :param replay_old_fraction: share of every goal set replayed from old goals, every labelled goal that was GOID
         or too easy (de-duplicated by ``coll_eps``), as the original rllab-curriculum code replays old goals: the
         policy keeps practising what it has mastered, so coverage does not fall after its peak. 0 (default): off
+    :param frontier_patience: after this many consecutive outer iterations in which the goal buffer (every GOID
+        goal found so far) reached no new cell of a ``frontier_grid`` per dimension lattice over the goal box, a share
+        ``frontier_fraction`` of every set is drawn, until it reaches a new cell, from ``stall_candidates`` x as many
+        candidates around the buffer's sparse rim (its goals farthest from their 5th nearest neighbour) plus noise of
+        ``stall_noise_std``, kept where the success model rates them GOID (never-tried places get its prior, GOID),
+        those in cells no buffer goal reached first. It covers what the stall rule cannot see: a GAN whose goals stay
+        GOID but stop spreading, so that a region of the goal space is never proposed. 0 (default): off. Only for
+        methods that follow the frontier; meant for low-dimensional goal spaces (a fine lattice in many dimensions
+        gives every new goal a cell of its own)
+    :param frontier_fraction: share of a pushed set's goals (after the replayed old ones) drawn at the frontier
+    :param frontier_grid: cells per dimension of the lattice that measures how far the goal buffer reaches
+    :param out_of_bounds: how noisy goals past the goal box are brought back: ``"clip"`` (default, the original
+        code's: onto the box's faces, where in a maze they sit on a wall) or ``"reflect"`` (mirrored back inside)
     :param seed: seeds the GAN, the buffer and the goal sampling
     :param verbose: 1 prints one line per outer iteration
     """
@@ -174,6 +191,10 @@ class GoalGANCallback(BaseCallback):
         stall_noise_std: float = 0.3,
         stall_candidates: int = 10,
         replay_old_fraction: float = 0.0,
+        frontier_patience: int = 0,
+        frontier_fraction: float = 0.5,
+        frontier_grid: int = 10,
+        out_of_bounds: str = "clip",
         label_env: gym.Env | str | None = None,
         label_deterministic: bool = False,
         gan_kwargs: dict[str, Any] | None = None,
@@ -196,6 +217,11 @@ class GoalGANCallback(BaseCallback):
             raise ValueError(f"replay_old_fraction must be in [0, 1), got {replay_old_fraction}")
         if stall_patience < 0 or stall_candidates < 1 or stall_noise_std < 0:
             raise ValueError("need stall_patience >= 0, stall_candidates >= 1 and stall_noise_std >= 0")
+        if frontier_patience < 0 or frontier_grid < 1 or not 0.0 < frontier_fraction <= 1.0:
+            raise ValueError("need frontier_patience >= 0, frontier_grid >= 1 and 0 < frontier_fraction <= 1, got "
+                             f"{frontier_patience}, {frontier_grid} and {frontier_fraction}")
+        if out_of_bounds not in OUT_OF_BOUNDS:
+            raise ValueError(f"unknown out_of_bounds {out_of_bounds!r}; choose one of {OUT_OF_BOUNDS}")
         if n_goals < 1 or steps_per_iteration < 1:
             raise ValueError("n_goals and steps_per_iteration must be >= 1")
         self.method = method
@@ -223,6 +249,10 @@ class GoalGANCallback(BaseCallback):
         self.stall_noise_std = stall_noise_std
         self.stall_candidates = stall_candidates
         self.replay_old_fraction = replay_old_fraction
+        self.frontier_patience = frontier_patience
+        self.frontier_fraction = frontier_fraction
+        self.frontier_grid = frontier_grid
+        self.out_of_bounds = out_of_bounds
         self.label_deterministic = label_deterministic
         self.gan_kwargs = gan_kwargs or {}
         self.adapter_kwargs = adapter_kwargs or {}
@@ -239,6 +269,8 @@ class GoalGANCallback(BaseCallback):
         method_class.check_kwargs(self)
         self.stall_count = 0  # consecutive outer iterations with a GOID share below stall_threshold
         self._stall_stats: dict[str, float] = {}
+        self.frontier_reach = 0  # most lattice cells the goal buffer has reached (frontier_patience)
+        self.frontier_count = 0  # consecutive outer iterations in which that reach did not grow
         self._success_model_stats: dict[str, float] = {}
         self.label_env: GoalCurriculumWrapper | None = None
         self.goals: np.ndarray | None = None
@@ -381,7 +413,13 @@ class GoalGANCallback(BaseCallback):
         if self.stall_patience > 0 and self.sampler.follows_frontier:
             self.stall_count = self.stall_count + 1 if goid_fraction < self.stall_threshold else 0
             stalled = self.stall_count >= self.stall_patience
-        self.goals = self._next_goals(stalled=stalled)
+        pushed = False
+        if self.frontier_patience > 0 and self.sampler.follows_frontier:
+            reach = touched_cells(self.buffer.goals, self.adapter.goal_low, self.adapter.goal_high, self.frontier_grid)
+            self.frontier_count = 0 if reach > self.frontier_reach else self.frontier_count + 1
+            self.frontier_reach = max(self.frontier_reach, reach)
+            pushed = self.frontier_count >= self.frontier_patience and not stalled and len(self.buffer) > 0
+        self.goals = self._next_goals(stalled=stalled, frontier=pushed)
         self._push_goals()
         self.iteration += 1
         self.curriculum_seconds += time.perf_counter() - start
@@ -398,7 +436,8 @@ class GoalGANCallback(BaseCallback):
         self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
         entry = dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy, too_hard=too_hard,
                      n_labelled=len(labels))
-        if self.label_source == "predictor" or self.stall_patience > 0 or self.replay_old_fraction > 0:
+        if (self.label_source == "predictor" or self.stall_patience > 0 or self.replay_old_fraction > 0
+                or self.frontier_patience > 0):
             # Opt-in features only, so that default runs keep the summaries they had.
             entry.update({k: v for k, v in self._success_model_stats.items() if np.isfinite(v)})
             entry.update(self._stall_stats)
@@ -498,15 +537,26 @@ class GoalGANCallback(BaseCallback):
         env.pop_episode_records()
         return np.stack(achieved)
 
-    def _next_goals(self, stalled: bool = False) -> np.ndarray:
-        """The next goal set: the method's goals (or, ``stalled``, goals rejection-sampled on the success model) and
-        a share ``replay_old_fraction`` of old goals."""
+    def _next_goals(self, stalled: bool = False, frontier: bool = False) -> np.ndarray:
+        """The next goal set: the method's goals (or, ``stalled``, goals rejection-sampled on the success model; or,
+        ``frontier``, a share of them pushed out from the goal buffer's rim) and a share ``replay_old_fraction`` of
+        old goals."""
         assert self.old_goals is not None
         n_old = int(round(self.replay_old_fraction * self.n_goals)) if len(self.old_goals) else 0
+        n_main = self.n_goals - n_old
+        n_front = min(n_main, max(1, int(round(self.frontier_fraction * n_main)))) if frontier else 0
         self._stall_stats = {}
-        main = self._stall_goals(self.n_goals - n_old) if stalled else self.sampler.sample(self.n_goals - n_old)
+        if stalled:
+            main = self._stall_goals(n_main)
+        elif n_front:
+            main = np.concatenate([self.sampler.sample(n_main - n_front), self._frontier_goals(n_front)])
+        else:
+            main = self.sampler.sample(n_main)
         if self.stall_patience > 0:
             self._stall_stats.update(stall_action=float(stalled), stall_count=float(self.stall_count))
+        if self.frontier_patience > 0:
+            self._stall_stats.update(frontier_action=float(n_front), frontier_count=float(self.frontier_count),
+                                     frontier_reach=float(self.frontier_reach))
         if self.replay_old_fraction > 0:
             self._stall_stats["replayed_old"] = float(n_old)
         if n_old == 0:
@@ -520,21 +570,51 @@ class GoalGANCallback(BaseCallback):
 
         Candidates far from every attempted goal get the model's prior (0.5, GOID), so the frontier just past the
         mastered region, where the policy was never sent, is what a stalled set is made of."""
-        assert self.success_model is not None
         candidates = self.sampler.candidates(self.stall_candidates * n, self.stall_noise_std)
         candidates = candidates[np.isfinite(candidates).all(axis=1)]  # a diverged GAN's NaN goals
         if len(candidates) == 0:
             return self.sampler.sample(n)
+        goals, goid_share = self._model_goid_goals(candidates, n)
+        # Logged as curriculum/stall_model_goid_fraction: how much of the candidates' space the model rates GOID.
+        self._stall_stats["stall_model_goid_fraction"] = goid_share
+        return goals
+
+    def _frontier_goals(self, n: int) -> np.ndarray:
+        """``n`` goals pushed outward from a goal buffer that stopped spreading (``frontier_patience``): of
+        ``stall_candidates * n`` candidates around the buffer's sparse rim (:func:`~sb3_goalgan.goalgan.frontier.
+        outermost`) plus noise of ``stall_noise_std`` goal-box half-widths, those the success model rates GOID,
+        the ones in lattice cells no buffer goal has reached first."""
+        assert self.buffer is not None
+        low, high = self.adapter.goal_low, self.adapter.goal_high
+        rim = outermost(self.buffer.goals, low, high)
+        candidates = rim[self.rng.integers(len(rim), size=self.stall_candidates * n)]
+        noise = self.rng.normal(size=candidates.shape) * self.stall_noise_std * 0.5 * (high - low)
+        candidates = self.sampler.into_box(candidates + noise.astype(np.float32))
+        known = {tuple(c) for c in lattice_cells(self.buffer.goals, low, high, self.frontier_grid)}
+        novel = np.array([tuple(c) not in known for c in lattice_cells(candidates, low, high, self.frontier_grid)])
+        goals, goid_share = self._model_goid_goals(candidates, n, prefer=novel)
+        self._stall_stats["frontier_model_goid_fraction"] = goid_share
+        self._stall_stats["frontier_novel_fraction"] = float(novel.mean())
+        return goals
+
+    def _model_goid_goals(self, candidates: np.ndarray, n: int,
+                          prefer: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """``n`` of ``candidates`` by the success model: those it rates GOID in random order (the ``prefer``-red
+        ones first), then the others by how close their predicted success is to the middle of [r_min, r_max].
+
+        :return: the goals and the share of candidates the model rates GOID
+        """
+        assert self.success_model is not None
         p = self.success_model.predict(candidates)
-        goid = np.flatnonzero((p >= self.r_min) & (p <= self.r_max))
-        order = self.rng.permutation(goid)
+        is_goid = (p >= self.r_min) & (p <= self.r_max)
+        order = self.rng.permutation(np.flatnonzero(is_goid))
+        if prefer is not None:
+            order = order[np.argsort(~prefer[order], kind="stable")]
         if len(order) < n:
-            rest = np.setdiff1d(np.arange(len(candidates)), goid)
+            rest = np.flatnonzero(~is_goid)
             rest = rest[np.argsort(np.abs(p[rest] - 0.5 * (self.r_min + self.r_max)), kind="stable")]
             order = np.concatenate([order, rest])
-        # Logged as curriculum/stall_model_goid_fraction: how much of the candidates' space the model rates GOID.
-        self._stall_stats["stall_model_goid_fraction"] = float(len(goid) / len(candidates))
-        return candidates[order[:n]].astype(np.float32)
+        return candidates[order[:n]].astype(np.float32), float(is_goid.mean())
 
     def _push_goals(self) -> None:
         assert self.goals is not None
@@ -613,6 +693,8 @@ class GoalGANCallback(BaseCallback):
             "success_model": None if self.success_model is None else self.success_model.state_dict(),
             "old_goals": None if self.old_goals is None else self.old_goals.state_dict(),
             "stall_count": self.stall_count,
+            "frontier_reach": self.frontier_reach,
+            "frontier_count": self.frontier_count,
         }
 
     def _apply_state(self, state: dict[str, Any]) -> None:
@@ -641,6 +723,8 @@ class GoalGANCallback(BaseCallback):
             assert self.old_goals is not None
             self.old_goals.load_state_dict(state["old_goals"])
         self.stall_count = int(state.get("stall_count", 0))
+        self.frontier_reach = int(state.get("frontier_reach", 0))
+        self.frontier_count = int(state.get("frontier_count", 0))
 
     def save(self, path: str) -> None:
         th.save(self.state_dict(), path)

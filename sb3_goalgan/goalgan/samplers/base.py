@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from sb3_goalgan.goalgan.frontier import into_box
+
 if TYPE_CHECKING:
     from sb3_goalgan.goalgan.callback import GoalGANCallback
 
@@ -74,13 +76,19 @@ class GoalSampler:
 
     def candidates(self, n: int, noise_std: float) -> np.ndarray:
         """``n`` candidate goals pushed past this method's own goals: :meth:`sample` plus Gaussian noise of
-        ``noise_std`` goal-space half-widths, clipped to the goal box. The callback's stall rule keeps those the
-        success model rates GOID."""
+        ``noise_std`` goal-space half-widths, brought into the goal box (:meth:`into_box`). The callback's stall
+        rule keeps those the success model rates GOID."""
         cb = self.callback
         goals = self.sample(n)
         scale = 0.5 * (cb.adapter.goal_high - cb.adapter.goal_low)
         goals = goals + cb.rng.normal(size=goals.shape).astype(np.float32) * noise_std * scale
-        return np.clip(goals, cb.adapter.goal_low, cb.adapter.goal_high).astype(np.float32)
+        return self.into_box(goals)
+
+    def into_box(self, goals: np.ndarray) -> np.ndarray:
+        """Noisy ``goals`` brought back into the goal box as the callback's ``out_of_bounds`` says (clipped onto
+        its faces, or reflected inside: :func:`~sb3_goalgan.goalgan.frontier.into_box`)."""
+        cb = self.callback
+        return into_box(goals, cb.adapter.goal_low, cb.adapter.goal_high, cb.out_of_bounds)
 
     def state_dict(self) -> dict[str, Any]:
         """The sampler's own state (shared pieces such as the GAN and the buffer are saved by the callback)."""

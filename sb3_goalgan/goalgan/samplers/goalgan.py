@@ -11,7 +11,8 @@ from sb3_goalgan.goalgan.samplers.base import GoalSampler, register_sampler
 
 @register_sampler
 class GoalGANSampler(GoalSampler):
-    """Fresh GAN goals plus Gaussian noise, and a share ``buffer_fraction`` replayed from the GOID goal buffer.
+    """Fresh GAN goals plus Gaussian noise (brought into the goal box: the callback's ``out_of_bounds``), and a
+    share ``buffer_fraction`` replayed from the GOID goal buffer.
 
     The GAN (``callback.gan``) is fitted at the start to goals the untrained policy reaches (Sec. 4.3) and then
     trained every outer iteration on the labelled goals, GOID ones as positives (Eq. 4-5); GOID goals join the goal
@@ -74,11 +75,11 @@ class GoalGANSampler(GoalSampler):
         assert cb.buffer is not None
         n_old = min(int(round(cb.buffer_fraction * n)), len(cb.buffer))
         goals = np.concatenate([self.generate(n - n_old, cb.goal_noise_std), cb.buffer.sample(n_old)])
-        return np.clip(goals, cb.adapter.goal_low, cb.adapter.goal_high).astype(np.float32)
+        return self.into_box(goals)
 
     def candidates(self, n: int, noise_std: float) -> np.ndarray:
         """Candidates of a stalled curriculum: GAN goals and goal-buffer goals (the frontier found so far) in the
-        proportions of :meth:`sample`, all with noise of ``noise_std`` (in ``goal_noise_scale`` units), clipped."""
+        proportions of :meth:`sample`, all with noise of ``noise_std`` (in ``goal_noise_scale`` units), in the box."""
         cb = self.callback
         assert cb.buffer is not None
         n_old = min(int(round(cb.buffer_fraction * n)), len(cb.buffer))
@@ -88,4 +89,4 @@ class GoalGANSampler(GoalSampler):
             scale = self._noise_scale(goals)
             old = old + cb.rng.normal(size=old.shape).astype(np.float32) * noise_std * scale
             goals = np.concatenate([goals, old])
-        return np.clip(goals, cb.adapter.goal_low, cb.adapter.goal_high).astype(np.float32)
+        return self.into_box(goals)
