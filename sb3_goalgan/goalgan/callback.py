@@ -418,7 +418,11 @@ class GoalGANCallback(BaseCallback):
             reach = touched_cells(self.buffer.goals, self.adapter.goal_low, self.adapter.goal_high, self.frontier_grid)
             self.frontier_count = 0 if reach > self.frontier_reach else self.frontier_count + 1
             self.frontier_reach = max(self.frontier_reach, reach)
-            pushed = self.frontier_count >= self.frontier_patience and not stalled and len(self.buffer) > 0
+            # Once every lattice cell holds a buffer goal there is nothing left to reach (in a maze, wall cells
+            # included): pushing on would replace half of every set for good.
+            saturated = reach >= self.frontier_grid ** self.adapter.goal_dim
+            pushed = (self.frontier_count >= self.frontier_patience and not stalled and not saturated
+                      and len(self.buffer) > 0)
         self.goals = self._next_goals(stalled=stalled, frontier=pushed)
         self._push_goals()
         self.iteration += 1

@@ -93,6 +93,13 @@ def test_goals_that_stay_goid_but_stop_spreading_reach_the_other_half(tmp_path):
     assert "curriculum/frontier_action" in cb.logger.name_to_value
 
 
+def test_no_push_once_every_lattice_cell_is_reached(tmp_path):
+    cb = _confined_curriculum(tmp_path, frontier_patience=1, frontier_grid=1)  # one cell: reached at once
+    _iterate(cb, 4)
+    assert [h["frontier_action"] for h in cb.label_history] == [0, 0, 0, 0]
+    assert cb.frontier_count >= 1 and cb.frontier_reach == 1
+
+
 def test_frontier_state_survives_save_load_and_bad_kwargs_are_named(tmp_path):
     cb = _confined_curriculum(tmp_path, frontier_patience=2, out_of_bounds="reflect")
     _iterate(cb, 4)
