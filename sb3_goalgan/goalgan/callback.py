@@ -148,8 +148,9 @@ class GoalGANCallback(BaseCallback):
         policy keeps practising what it has mastered, so coverage does not fall after its peak. 0 (default): off
     :param frontier_patience: after this many consecutive outer iterations in which the goal buffer (every GOID
         goal found so far) reached no new cell of a ``frontier_grid`` per dimension lattice over the goal box, a share
-        ``frontier_fraction`` of every set is drawn, until it reaches a new cell, from ``stall_candidates`` x as many
-        candidates around the buffer's sparse rim (its goals farthest from their 5th nearest neighbour) plus noise of
+        ``frontier_fraction`` of every set is drawn (until it reaches a new cell; never once every cell holds one)
+        from ``stall_candidates`` x as many candidates around the buffer's sparse rim (its goals farthest from
+        their 5th nearest neighbour) plus noise of
         ``stall_noise_std``, kept where the success model rates them GOID (never-tried places get its prior, GOID),
         those in cells no buffer goal reached first. It covers what the stall rule cannot see: a GAN whose goals stay
         GOID but stop spreading, so that a region of the goal space is never proposed. 0 (default): off. Only for
