@@ -593,8 +593,7 @@ class GoalGANCallback(BaseCallback):
         low, high = self.adapter.goal_low, self.adapter.goal_high
         rim = outermost(self.buffer.goals, low, high)
         candidates = rim[self.rng.integers(len(rim), size=self.stall_candidates * n)]
-        noise = self.rng.normal(size=candidates.shape) * self.stall_noise_std * 0.5 * (high - low)
-        candidates = self.sampler.into_box(candidates + noise.astype(np.float32))
+        candidates = self.sampler.into_box(self.sampler.perturbed(candidates, self.stall_noise_std))
         known = {tuple(c) for c in lattice_cells(self.buffer.goals, low, high, self.frontier_grid)}
         novel = np.array([tuple(c) not in known for c in lattice_cells(candidates, low, high, self.frontier_grid)])
         goals, goid_share = self._model_goid_goals(candidates, n, prefer=novel)

@@ -78,11 +78,16 @@ class GoalSampler:
         """``n`` candidate goals pushed past this method's own goals: :meth:`sample` plus Gaussian noise of
         ``noise_std`` goal-space half-widths, brought into the goal box (:meth:`into_box`). The callback's stall
         rule keeps those the success model rates GOID."""
+        return self.into_box(self.perturbed(self.sample(n), noise_std))
+
+    def perturbed(self, goals: np.ndarray, noise_std: float, scale: np.ndarray | None = None) -> np.ndarray:
+        """``goals`` plus Gaussian noise (from ``callback.rng``) of ``noise_std`` units of ``scale`` per dimension
+        (default: the goal-space half-width), not yet brought into the box: the one way every sampler and the
+        callback's pushes put goals past the ones they start from."""
         cb = self.callback
-        goals = self.sample(n)
-        scale = 0.5 * (cb.adapter.goal_high - cb.adapter.goal_low)
-        goals = goals + cb.rng.normal(size=goals.shape).astype(np.float32) * noise_std * scale
-        return self.into_box(goals)
+        if scale is None:
+            scale = 0.5 * (cb.adapter.goal_high - cb.adapter.goal_low)
+        return goals + cb.rng.normal(size=goals.shape).astype(np.float32) * noise_std * scale
 
     def into_box(self, goals: np.ndarray) -> np.ndarray:
         """Noisy ``goals`` brought back into the goal box as the callback's ``out_of_bounds`` says (clipped onto

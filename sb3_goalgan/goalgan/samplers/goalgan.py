@@ -58,9 +58,7 @@ class GoalGANSampler(GoalSampler):
         cb = self.callback
         assert cb.gan is not None and cb.buffer is not None
         new = cb.gan.sample(n)
-        if noise_std > 0:
-            new = new + cb.rng.normal(size=new.shape).astype(np.float32) * noise_std * self._noise_scale(new)
-        return new
+        return self.perturbed(new, noise_std, self._noise_scale(new)) if noise_std > 0 else new
 
     def _noise_scale(self, generated: np.ndarray) -> np.ndarray:
         """Per-dimension unit of the goal noise (``callback.goal_noise_scale``)."""
@@ -85,8 +83,6 @@ class GoalGANSampler(GoalSampler):
         n_old = min(int(round(cb.buffer_fraction * n)), len(cb.buffer))
         goals = self.generate(n - n_old, noise_std)
         if n_old:
-            old = cb.buffer.sample(n_old)
-            scale = self._noise_scale(goals)
-            old = old + cb.rng.normal(size=old.shape).astype(np.float32) * noise_std * scale
+            old = self.perturbed(cb.buffer.sample(n_old), noise_std, self._noise_scale(goals))
             goals = np.concatenate([goals, old])
         return self.into_box(goals)
