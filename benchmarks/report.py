@@ -61,6 +61,12 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
       for title, suite, env in [("Multi-path maze, SAC + HER", "medium_sac", "PointMaze_Medium-v3"),
                                 ("Large maze, SAC + HER", "large_sac", "PointMaze_Large-v3"),
                                 ("Ant U-maze, SAC + HER", "antumaze_sac", "AntMaze_UMaze-v5")]),
+    # 200 goals per iteration (sessions 23-24): the multi-path maze's variant with three finished seeds.
+    dict(title="Multi-path maze, SAC + HER: Goal GAN with 200 goals per iteration", suite="medium_sac",
+         env="PointMaze_Medium-v3", methods=["medium_sac-ngoals200/goalgan", "goalgan", "uniform_feasible", "mega",
+                                             "uniform"],
+         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag ngoals200 "
+                                "--overrides '{\"curriculum\": {\"n_goals\": 200}}'"),
     dict(title="Ant in free space (AntMaze_Open), SAC + HER", suite="antopen_sac", env="AntMaze_Open-v5",
          methods=["goalgan", "uniform"], threshold=0.9, command=f"{_RUN} --suite antopen_sac"),
     *(dict(title=f"Point mass {n}-D, SAC + HER", suite="pointmass_sac", env=f"sb3_goalgan_PointMass{n}D-v0",
