@@ -201,9 +201,10 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
     stated only where the 95% intervals separate: of the values at that step, and (:func:`sooner`) of the env steps
     to the threshold.
 
-    Only methods with at least ``min_seeds`` finished seeds enter a row, and only rows with at least two such
-    methods (a comparison) enter the table: the README states nothing that rests on fewer seeds. What is left out
-    is listed under the table with its seed counts and no numbers (those are in ``aggregate.md``).
+    Only methods with at least ``min_seeds`` finished seeds enter a row, and only rows whose first method and at
+    least one other are such methods (a comparison of the row's own method) enter the table: the README states
+    nothing that rests on fewer seeds. What is left out is listed under the table with its seed counts and no
+    numbers (those are in ``aggregate.md``).
     """
     lines = [f"| benchmark | seeds | {metric} at the same env steps: mean [95% CI] | env steps to the threshold "
              "within them: mean [95% CI] (per seed; + not reached) | verdict (95% intervals) |",
@@ -214,7 +215,7 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
         present = [(m, groups[(suite, row["env"], method)]) for m, (suite, method) in keys.items()
                    if (suite, row["env"], method) in groups]
         found = [(m, g) for m, g in present if len(g.seeds) >= min_seeds]
-        if len(found) < 2:
+        if len(found) < 2 or found[0][0] != row["methods"][0]:  # no comparison, or not of the row's own method
             found = []
         shown = {m for m, _ in found}
         short = f"{row['title']}: " + ", ".join(f"{m} {len(g.seeds)}" for m, g in present if m not in shown)

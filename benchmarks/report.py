@@ -14,13 +14,14 @@ from typing import Any
 
 import numpy as np
 from aggregate import aggregate, finished_jobs, headline_table, load_groups
-from suites import PREDICTOR
+from suites import PREDICTOR, TARGET_VARIANTS
 from targets import longest_goid_drought, stable, write_targets
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
 
 _RUN = "python benchmarks/run.py"
 _PREDICTOR_JSON = json.dumps(PREDICTOR)
+_MEDIUM_TAG, _MEDIUM_OVERRIDES = TARGET_VARIANTS["medium_sac"]
 
 #: The README's result rows per area: every method at the same env steps, on the finished jobs (a row appears once
 #: a job of it has finished; a ``suite/method`` is a method of another suite, e.g. a ``--tag`` variant).
@@ -67,6 +68,14 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
                                              "uniform"],
          threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag ngoals200 "
                                 "--overrides '{\"curriculum\": {\"n_goals\": 200}}'"),
+    # The setting the multi-path maze's targets are read on (suites.TARGET_VARIANTS): 200 goals, frontier push,
+    # reflected goals.
+    dict(title="Multi-path maze, SAC + HER: Goal GAN with 200 goals, frontier push, reflected goals",
+         suite="medium_sac", env="PointMaze_Medium-v3",
+         methods=[f"medium_sac-{_MEDIUM_TAG}/goalgan", "medium_sac-ngoals200/goalgan", "uniform_feasible", "mega",
+                  "uniform"],
+         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag {_MEDIUM_TAG} "
+                                f"--overrides '{json.dumps(_MEDIUM_OVERRIDES)}'"),
     dict(title="Ant in free space (AntMaze_Open), SAC + HER", suite="antopen_sac", env="AntMaze_Open-v5",
          methods=["goalgan", "uniform"], threshold=0.9, command=f"{_RUN} --suite antopen_sac"),
     *(dict(title=f"Point mass {n}-D, SAC + HER", suite="pointmass_sac", env=f"sb3_goalgan_PointMass{n}D-v0",

@@ -77,6 +77,14 @@ _ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
 # old goals replayed against forgetting. Goal GAN's only: the baselines keep the entry's settings.
 PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
                                 replay_old_fraction=0.2)}
+# The multi-path maze's Goal GAN with 200 goals per iteration (20 gave each goal too few attempts for the success
+# model), the frontier push when the GOID share stays low and noisy goals reflected back into the goal box rather
+# than clipped onto its walls. Chosen on seed 2 (session 25); seeds 0 and 1 were run after it with no change.
+FRONTIER = {"curriculum": dict(n_goals=200, frontier_patience=2, out_of_bounds="reflect")}
+# The ``--tag`` variant whose Goal GAN a suite's targets are read on, where it is not the suite's own setting: the
+# U-maze "again with the new labelling", the multi-path maze's chosen setting.
+TARGET_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {"umaze_sac_neg": ("predictor", PREDICTOR),
+                                                          "medium_sac": ("ngoals200-frontier", FRONTIER)}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
 _PICTURES = {"pictures": ("goalgan",)}
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 from aggregate import Group, _interval, finished_jobs, load_groups, separated
-from suites import SUITES
+from suites import SUITES, TARGET_VARIANTS
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
 from sb3_goalgan.common.stats import bootstrap_ci
@@ -175,14 +175,15 @@ def with_issue_options(info: dict[str, Any]) -> bool:
 
 
 def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
-    """(job, summary, rows) of every finished Goal GAN job of a suite's own settings or of its ``-predictor`` tag
-    (the suite with ``--overrides`` :data:`suites.PREDICTOR`) that ran with the issue's curriculum options, or
-    (``issue_options=False``) without them. Other ``--tag`` variants are one-off experiments (each in the results
-    README), not what the targets are about."""
+    """(job, summary, rows) of every finished Goal GAN job of a suite's own settings, of its ``-predictor`` tag
+    (the suite with ``--overrides`` :data:`suites.PREDICTOR`) or of its :data:`suites.TARGET_VARIANTS` tag that ran
+    with the issue's curriculum options, or (``issue_options=False``) without them. Other ``--tag`` variants are
+    one-off experiments (each in the results README), not what the targets are about."""
     out = []
     for csv_path, info, rows in finished_jobs(folder, "*__goalgan__s*.json"):
         suite, _, tag = os.path.basename(csv_path).split("__")[0].partition("-")
-        if (suite in SUITES and SUITES[suite].kind == "curriculum" and tag in ("", "predictor")
+        if (suite in SUITES and SUITES[suite].kind == "curriculum"
+                and tag in ("", "predictor", TARGET_VARIANTS.get(suite, ("",))[0])
                 and with_issue_options(info) == issue_options):
             out.append((os.path.basename(csv_path)[: -len(".csv")], info, rows))
     return out
@@ -238,17 +239,22 @@ def _costly(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     return None if steps <= 0.15 and time <= 0.15 else f"{steps:.0%} of env steps, {time:.0%} of train time"
 
 
+def target_goalgan(suite: str) -> str:
+    """The Goal GAN group a suite's targets are read on: its :data:`suites.TARGET_VARIANTS` tag's, else its own."""
+    tag = TARGET_VARIANTS.get(suite, ("",))[0]
+    return f"{suite}-{tag}/goalgan" if tag else "goalgan"
+
+
 def goalgan_targets(folder: str) -> list[Verdict]:
     """The Goal GAN issue's (#13) targets."""
     groups = load_groups(folder, "coverage", finished_only=True)
-    out = [steps_ratio(groups, suite, env, "goalgan", "uniform", 0.9, 0.5)
+    out = [steps_ratio(groups, suite, env, target_goalgan(suite), "uniform", 0.9, 0.5)
            for suite, env in (("medium_sac", "PointMaze_Medium-v3"), ("large_sac", "PointMaze_Large-v3"),
                               ("antumaze_sac", "AntMaze_UMaze-v5"))]
-    # umaze_sac_neg "again with the new labelling": the success-model variant's Goal GAN vs the suite's baselines.
-    for suite, env, goalgan in (("umaze_sac_neg", "PointMaze_UMaze-v3", "umaze_sac_neg-predictor/goalgan"),
-                                ("medium_sac", "PointMaze_Medium-v3", "goalgan"),
-                                ("large_sac", "PointMaze_Large-v3", "goalgan")):
-        out += [steps_ratio(groups, suite, env, goalgan, other, 0.9, 1.0) for other in ("uniform_feasible", "mega")]
+    for suite, env in (("umaze_sac_neg", "PointMaze_UMaze-v3"), ("medium_sac", "PointMaze_Medium-v3"),
+                       ("large_sac", "PointMaze_Large-v3")):
+        out += [steps_ratio(groups, suite, env, target_goalgan(suite), other, 0.9, 1.0)
+                for other in ("uniform_feasible", "mega")]
     out += [
         *per_job(folder, "stability: on every Goal GAN job the mean of the last 3 evaluations >= best - 0.05",
                  _unstable),

@@ -93,13 +93,16 @@ def test_headline_table_claims_only_separated_intervals(agg, tmp_path):
                                              command="cmd"),
                                         # one method on 3 seeds and nothing to compare it with: no row
                                         dict(title="Alone", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
-                                             methods=["goalgan", "mega"], command="c2")])
+                                             methods=["goalgan", "mega"], command="c2"),
+                                        # the row's own method on 2 seeds: no row headed by the next one instead
+                                        dict(title="Headless", suite="s", env="PointMaze_UMaze-v3", threshold=0.9,
+                                             methods=["mega", "goalgan", "uniform"], command="c3")])
     lines = table.splitlines()
     row = lines[2]
     assert row.startswith("| T at 1k (`cmd`) | goalgan 3, uniform 3, fit_all 3 |") and "mega" not in row
-    assert len(lines) == 5 and "Alone" not in "".join(lines[:3])
+    assert len(lines) == 5 and "Alone" not in "".join(lines[:3]) and "Headless" not in "".join(lines[:3])
     assert lines[4].startswith("Not in the table yet (fewer than 3 finished seeds")
-    assert lines[4].endswith("): T: mega 2; Alone: goalgan 3, mega 2.")
+    assert lines[4].endswith("): T: mega 2; Alone: goalgan 3, mega 2; Headless: mega 2, goalgan 3, uniform 3.")
     assert "1.000" not in lines[4]
     assert "goalgan > uniform" in row and "goalgan vs fit_all: not separated" in row
     assert "sooner" not in row  # nobody reaches 0.9 before the only evaluation after 0

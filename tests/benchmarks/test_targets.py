@@ -118,7 +118,26 @@ def test_per_job_targets_split_the_issue_options_from_earlier_settings(targets, 
         "curriculum cost", old).figure
     assert all("other" not in v.figure for v in verdicts.values())
     # Nothing of the multi-path maze has run: its ratios are not measured.
-    assert verdicts["medium_sac: env steps to 0.9, goalgan <= 0.5x uniform"].status == "not measured"
+    assert verdicts["medium_sac: env steps to 0.9, medium_sac-ngoals200-frontier/goalgan <= 0.5x uniform"].status \
+        == "not measured"
+
+
+def test_a_suites_targets_read_its_target_variant(targets, tmp_path):
+    """The multi-path maze's targets are on its ``suites.TARGET_VARIANTS`` tag, not on the suite's own Goal GAN,
+    and that tag's jobs count in the per-job targets."""
+    folder, env = str(tmp_path), "PointMaze_Medium-v3"
+    for seed in (0, 1, 2):
+        _job(folder, "medium_sac-ngoals200-frontier", env, "goalgan", seed, _curve(100_000),
+             callback_kwargs=PREDICTOR_KWARGS, label_history=[], labelling_share_of_env_steps=0.0,
+             curriculum_share_of_train_time=0.01)
+        _job(folder, "medium_sac", env, "goalgan", seed, _curve(None))  # the suite's own: never reaches 0.9
+        _job(folder, "medium_sac", env, "uniform", seed, _curve(None))
+    verdicts = {v.target: v for v in targets.goalgan_targets(folder)}
+    ratio = verdicts["medium_sac: env steps to 0.9, medium_sac-ngoals200-frontier/goalgan <= 0.5x uniform"]
+    assert ratio.status == "met" and ratio.figure.startswith("medium_sac-ngoals200-frontier/goalgan 100k"), \
+        ratio.figure
+    stability = next(v for t, v in verdicts.items() if t.startswith("stability") and "issue's" in t)
+    assert stability.figure.startswith("3 of 3 jobs"), stability.figure
 
 
 def test_write_targets_reads_the_throughput_ratios(targets, tmp_path):
