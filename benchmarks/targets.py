@@ -174,6 +174,11 @@ def with_issue_options(info: dict[str, Any]) -> bool:
         and bool(kwargs.get("replay_old_fraction"))
 
 
+def target_tag(suite: str) -> str:
+    """The ``--tag`` of the variant a suite's targets are read on (:data:`suites.TARGET_VARIANTS`), else ``""``."""
+    return TARGET_VARIANTS[suite][0] if suite in TARGET_VARIANTS else ""
+
+
 def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
     """(job, summary, rows) of every finished Goal GAN job of a suite's own settings, of its ``-predictor`` tag
     (the suite with ``--overrides`` :data:`suites.PREDICTOR`) or of its :data:`suites.TARGET_VARIANTS` tag that ran
@@ -183,7 +188,7 @@ def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str,
     for csv_path, info, rows in finished_jobs(folder, "*__goalgan__s*.json"):
         suite, _, tag = os.path.basename(csv_path).split("__")[0].partition("-")
         if (suite in SUITES and SUITES[suite].kind == "curriculum"
-                and tag in ("", "predictor", TARGET_VARIANTS.get(suite, ("",))[0])
+                and tag in ("", "predictor", target_tag(suite))
                 and with_issue_options(info) == issue_options):
             out.append((os.path.basename(csv_path)[: -len(".csv")], info, rows))
     return out
@@ -241,7 +246,7 @@ def _costly(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
 
 def target_goalgan(suite: str) -> str:
     """The Goal GAN group a suite's targets are read on: its :data:`suites.TARGET_VARIANTS` tag's, else its own."""
-    tag = TARGET_VARIANTS.get(suite, ("",))[0]
+    tag = target_tag(suite)
     return f"{suite}-{tag}/goalgan" if tag else "goalgan"
 
 
