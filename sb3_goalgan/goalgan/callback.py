@@ -158,6 +158,10 @@ class GoalGANCallback(BaseCallback):
         gives every new goal a cell of its own)
     :param frontier_fraction: share of a pushed set's goals (after the replayed old ones) drawn at the frontier
     :param frontier_grid: cells per dimension of the lattice that measures how far the goal buffer reaches
+    :param frontier_give_up: stop pushing once this many pushed iterations have gone by without the reach growing,
+        until it grows again. In a maze the lattice also counts wall cells, so a reach can stop one cell short
+        of saturation and the push would then take its share of every set for the rest of the run (measured on the
+        multi-path maze: 99 of 100 cells, pushed at every iteration from 243k of 300k). 0 (default): never give up
     :param out_of_bounds: how noisy goals past the goal box are brought back: ``"clip"`` (default, the original
         code's: onto the box's faces, where in a maze they sit on a wall) or ``"reflect"`` (mirrored back inside)
     :param seed: seeds the GAN, the buffer and the goal sampling
@@ -195,6 +199,7 @@ class GoalGANCallback(BaseCallback):
         frontier_patience: int = 0,
         frontier_fraction: float = 0.5,
         frontier_grid: int = 10,
+        frontier_give_up: int = 0,
         out_of_bounds: str = "clip",
         label_env: gym.Env | str | None = None,
         label_deterministic: bool = False,
@@ -221,6 +226,8 @@ class GoalGANCallback(BaseCallback):
         if frontier_patience < 0 or frontier_grid < 1 or not 0.0 < frontier_fraction <= 1.0:
             raise ValueError("need frontier_patience >= 0, frontier_grid >= 1 and 0 < frontier_fraction <= 1, got "
                              f"{frontier_patience}, {frontier_grid} and {frontier_fraction}")
+        if frontier_give_up < 0:
+            raise ValueError(f"frontier_give_up must be >= 0, got {frontier_give_up}")
         if out_of_bounds not in OUT_OF_BOUNDS:
             raise ValueError(f"unknown out_of_bounds {out_of_bounds!r}; choose one of {OUT_OF_BOUNDS}")
         if n_goals < 1 or steps_per_iteration < 1:
@@ -253,6 +260,7 @@ class GoalGANCallback(BaseCallback):
         self.frontier_patience = frontier_patience
         self.frontier_fraction = frontier_fraction
         self.frontier_grid = frontier_grid
+        self.frontier_give_up = frontier_give_up
         self.out_of_bounds = out_of_bounds
         self.label_deterministic = label_deterministic
         self.gan_kwargs = gan_kwargs or {}
@@ -272,6 +280,7 @@ class GoalGANCallback(BaseCallback):
         self._stall_stats: dict[str, float] = {}
         self.frontier_reach = 0  # most lattice cells the goal buffer has reached (frontier_patience)
         self.frontier_count = 0  # consecutive outer iterations in which that reach did not grow
+        self.frontier_pushes = 0  # pushed iterations since the reach last grew (frontier_give_up)
         self._success_model_stats: dict[str, float] = {}
         self.label_env: GoalCurriculumWrapper | None = None
         self.goals: np.ndarray | None = None
@@ -417,13 +426,18 @@ class GoalGANCallback(BaseCallback):
         pushed = False
         if self.frontier_patience > 0 and self.sampler.follows_frontier:
             reach = touched_cells(self.buffer.goals, self.adapter.goal_low, self.adapter.goal_high, self.frontier_grid)
-            self.frontier_count = 0 if reach > self.frontier_reach else self.frontier_count + 1
+            grew = reach > self.frontier_reach
+            self.frontier_count = 0 if grew else self.frontier_count + 1
+            self.frontier_pushes = 0 if grew else self.frontier_pushes
             self.frontier_reach = max(self.frontier_reach, reach)
             # Once every lattice cell holds a buffer goal there is nothing left to reach (in a maze, wall cells
-            # included): pushing on would replace half of every set for good.
+            # included): pushing on would replace half of every set for good. frontier_give_up covers a reach that
+            # stops short of that (cells no goal can be in).
             saturated = reach >= self.frontier_grid ** self.adapter.goal_dim
+            gave_up = 0 < self.frontier_give_up <= self.frontier_pushes
             pushed = (self.frontier_count >= self.frontier_patience and not stalled and not saturated
-                      and len(self.buffer) > 0)
+                      and not gave_up and len(self.buffer) > 0)
+            self.frontier_pushes += int(pushed)
         self.goals = self._next_goals(stalled=stalled, frontier=pushed)
         self._push_goals()
         self.iteration += 1
@@ -562,6 +576,8 @@ class GoalGANCallback(BaseCallback):
         if self.frontier_patience > 0:
             self._stall_stats.update(frontier_action=float(n_front), frontier_count=float(self.frontier_count),
                                      frontier_reach=float(self.frontier_reach))
+            if self.frontier_give_up > 0:  # opt-in: default runs keep the summaries they had
+                self._stall_stats["frontier_pushes"] = float(self.frontier_pushes)
         if self.replay_old_fraction > 0:
             self._stall_stats["replayed_old"] = float(n_old)
         if n_old == 0:
@@ -699,6 +715,7 @@ class GoalGANCallback(BaseCallback):
             "stall_count": self.stall_count,
             "frontier_reach": self.frontier_reach,
             "frontier_count": self.frontier_count,
+            "frontier_pushes": self.frontier_pushes,
         }
 
     def _apply_state(self, state: dict[str, Any]) -> None:
@@ -729,6 +746,7 @@ class GoalGANCallback(BaseCallback):
         self.stall_count = int(state.get("stall_count", 0))
         self.frontier_reach = int(state.get("frontier_reach", 0))
         self.frontier_count = int(state.get("frontier_count", 0))
+        self.frontier_pushes = int(state.get("frontier_pushes", 0))
 
     def save(self, path: str) -> None:
         th.save(self.state_dict(), path)

@@ -100,6 +100,32 @@ def test_no_push_once_every_lattice_cell_is_reached(tmp_path):
     assert cb.frontier_count >= 1 and cb.frontier_reach == 1
 
 
+def test_a_push_that_reaches_nothing_new_gives_up(tmp_path):
+    """A push whose goals land where the buffer already reaches (here: stubbed to the GAN's own left part) never
+    grows the reach: without frontier_give_up it fires at every iteration to the end; with it, it stops after 3."""
+    def confined_push(**kwargs):
+        cb = _confined_curriculum(tmp_path / str(kwargs), frontier_patience=2, **kwargs)
+        cb._frontier_goals = cb.gan.sample
+        return cb
+
+    def pushed(cb):
+        return [h["frontier_action"] > 0 for h in cb.label_history]
+
+    forever = confined_push()
+    _iterate(forever, 12)
+    assert pushed(forever) == [False] * 4 + [True] * 8  # from the 5th iteration (see above), then at every one
+    cb = confined_push(frontier_give_up=3)
+    _iterate(cb, 12)
+    assert pushed(cb) == [False] * 4 + [True] * 3 + [False] * 5
+    assert cb.frontier_pushes == 3 and cb.label_history[-1]["frontier_pushes"] == 3
+    # The reach growing again re-arms the push (here: the buffer gains a goal in a new cell).
+    cb.buffer.add(np.array([[4.5, 4.5]], dtype=np.float32))
+    _iterate(cb, 3)
+    assert pushed(cb)[-3:] == [False, False, True] and cb.frontier_pushes == 1
+    with pytest.raises(ValueError, match="frontier_give_up"):
+        GoalGANCallback(frontier_give_up=-1)
+
+
 def test_frontier_state_survives_save_load_and_bad_kwargs_are_named(tmp_path):
     cb = _confined_curriculum(tmp_path, frontier_patience=2, out_of_bounds="reflect")
     _iterate(cb, 4)
@@ -108,7 +134,8 @@ def test_frontier_state_survives_save_load_and_bad_kwargs_are_named(tmp_path):
     resumed.load(tmp_path / "curriculum.pt")
     env = make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper)
     resumed.init_callback(TRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, policy_kwargs=dict(net_arch=[8])))
-    assert (resumed.frontier_reach, resumed.frontier_count) == (cb.frontier_reach, cb.frontier_count)
+    assert ((resumed.frontier_reach, resumed.frontier_count, resumed.frontier_pushes)
+            == (cb.frontier_reach, cb.frontier_count, cb.frontier_pushes))
     assert cb.frontier_reach > 0
     for bad in (dict(frontier_patience=-1), dict(frontier_fraction=0.0), dict(frontier_grid=0)):
         with pytest.raises(ValueError, match=next(iter(bad))):
