@@ -167,10 +167,10 @@ def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], t
 
 
 def with_issue_options(info: dict[str, Any]) -> bool:
-    """Whether a Goal GAN job ran with the Goal GAN issue's curriculum (success-model labels, stall push, goal
-    replay: ``suites.PREDICTOR``) rather than an earlier setting."""
+    """Whether a Goal GAN job ran with the Goal GAN issue's curriculum (free graded labels, from the success model or
+    the calibrated critic; stall push; goal replay: ``suites.PREDICTOR``) rather than an earlier setting."""
     kwargs = info.get("callback_kwargs") or {}
-    return kwargs.get("label_source") == "predictor" and bool(kwargs.get("stall_patience")) \
+    return kwargs.get("label_source") in ("predictor", "critic") and bool(kwargs.get("stall_patience")) \
         and bool(kwargs.get("replay_old_fraction"))
 
 

@@ -5,7 +5,8 @@ Every outer iteration (``steps_per_iteration`` env steps of the learner):
 1. label the goals of the current set as GOID or not (``label_source``): from the training episodes that
    targeted them and/or from ``n_rollouts`` extra evaluation rollouts per goal (counted as env steps), or from a
    goal-success model pooled over nearby goals that costs no env steps (``label_source="predictor"``,
-   :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`);
+   :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`), or from the learner's critic, calibrated on
+   the training episodes (``label_source="critic"``, :mod:`~sb3_goalgan.goalgan.critic_labels`), also free;
 2. train the GAN on the labelled goals (skipped, and logged, when no goal is GOID: normal early and late);
 3. add GOID goals to the goal buffer (de-duplicated by ``coll_eps``);
 4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds or reflected back inside:
@@ -48,6 +49,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_goalgan.goalgan.critic_labels import PlattCalibration, has_critic, start_state_values
 from sb3_goalgan.goalgan.frontier import OUT_OF_BOUNDS, lattice_cells, outermost, touched_cells
 from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
@@ -67,7 +69,7 @@ from sb3_goalgan.goals.coverage import evaluate_coverage
 
 #: The registered goal-sampling methods (:mod:`sb3_goalgan.goalgan.samplers`), the paper's first.
 METHODS = registered_methods()
-LABEL_SOURCES = ("rollouts", "episodes", "both", "predictor")
+LABEL_SOURCES = ("rollouts", "episodes", "both", "predictor", "critic")
 GOAL_NOISE_SCALES = ("bounds", "spread")
 
 #: An outer-iteration listener: called as ``listener(callback, goid_fraction)`` (see
@@ -88,8 +90,12 @@ class GoalGANCallback(BaseCallback):
     :param n_rollouts: extra labelling rollouts per goal (0: label from training episodes only)
     :param label_source: ``"rollouts"``, ``"episodes"``, ``"both"`` (pooled outcomes) or ``"predictor"``: the
         success model's estimate (below), which pools the training episodes of nearby goals, so that GOID labels
-        (Sec. 4.1, Eq. 3) are graded rather than 0 / 1/2 / 1 from a goal's own few attempts, at no env steps.
-        Goal GAN's only: the baselines, which do not choose goals by label, label from their training episodes
+        (Sec. 4.1, Eq. 3) are graded rather than 0 / 1/2 / 1 from a goal's own few attempts, at no env steps;
+        or ``"critic"``: the learner's value of each goal from the start state (``Q(s0, pi(s0, g), g)``, ``V(s0, g)``
+        for on-policy learners), mapped to a success probability by a logistic fit to the last
+        ``critic_calibration_records`` episode outcomes, refitted every outer iteration (a learner with a critic
+        only; the stall and frontier pushes then rate their candidates by it too). Goal GAN's only: the baselines,
+        which do not choose goals by label, label from their training episodes
         (free, logged only)
     :param gan_iterations: GAN minibatch steps per outer iteration (original code: 200-300)
     :param init_gan_iterations: GAN steps of the initial fit to goals the untrained policy reaches
@@ -133,6 +139,8 @@ class GoalGANCallback(BaseCallback):
         The model is trained on every finished training episode (and labelling rollout) whatever the label source;
         where labelling rollouts run, its predictions are scored against them (``curriculum/success_model_brier``);
         the width in use is logged as ``curriculum/success_model_bandwidth``
+    :param critic_calibration_records: ``label_source="critic"``: the most recent episode outcomes (of the success
+        model's window) the critic's values are calibrated on
     :param stall_patience: after this many consecutive outer iterations with a GOID share below
         ``stall_threshold``, the next set is drawn from ``stall_candidates`` x as many candidates (the method's
         goals and buffer goals plus Gaussian noise of ``stall_noise_std``), kept where the success model rates them
@@ -191,6 +199,7 @@ class GoalGANCallback(BaseCallback):
         mega_value_cutoff: float | None = None,
         mega_value_quantile: float = 0.25,
         success_model_kwargs: dict[str, Any] | None = None,
+        critic_calibration_records: int = 2000,
         stall_patience: int = 0,
         stall_threshold: float = 0.1,
         stall_noise_std: float = 0.3,
@@ -230,6 +239,8 @@ class GoalGANCallback(BaseCallback):
             raise ValueError(f"frontier_give_up must be >= 0, got {frontier_give_up}")
         if out_of_bounds not in OUT_OF_BOUNDS:
             raise ValueError(f"unknown out_of_bounds {out_of_bounds!r}; choose one of {OUT_OF_BOUNDS}")
+        if critic_calibration_records < 1:
+            raise ValueError(f"critic_calibration_records must be >= 1, got {critic_calibration_records}")
         if n_goals < 1 or steps_per_iteration < 1:
             raise ValueError("n_goals and steps_per_iteration must be >= 1")
         self.method = method
@@ -252,6 +263,7 @@ class GoalGANCallback(BaseCallback):
         self.mega_value_cutoff = mega_value_cutoff
         self.mega_value_quantile = mega_value_quantile
         self.success_model_kwargs = success_model_kwargs or {}
+        self.critic_calibration_records = critic_calibration_records
         self.stall_patience = stall_patience
         self.stall_threshold = stall_threshold
         self.stall_noise_std = stall_noise_std
@@ -274,6 +286,8 @@ class GoalGANCallback(BaseCallback):
         #: Old GOID / too-easy goals replayed against forgetting (``replay_old_fraction``).
         self.old_goals: GoalBuffer | None = None
         self.success_model: KernelSuccessModel | None = None
+        #: ``label_source="critic"``: critic value -> success probability, refitted every outer iteration.
+        self.critic_calibration = PlattCalibration()
         self.sampler: GoalSampler = make_sampler(method, self)
         method_class.check_kwargs(self)
         self.stall_count = 0  # consecutive outer iterations with a GOID share below stall_threshold
@@ -365,6 +379,9 @@ class GoalGANCallback(BaseCallback):
             if self.seed is not None:
                 self.label_env.reset(seed=self.seed)
         adapter = self.adapter = self.label_env.adapter
+        if self._uses_critic_labels and not has_critic(self.model):
+            raise ValueError(f"label_source='critic' needs a learner with a critic (policy.critic or "
+                             f"policy.predict_values); {type(self.model).__name__} has neither")
         self.sampler.setup()
         if self.buffer is None:
             self.buffer = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
@@ -455,7 +472,7 @@ class GoalGANCallback(BaseCallback):
         self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
         entry = dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy, too_hard=too_hard,
                      n_labelled=len(labels))
-        if (self.label_source == "predictor" or self.stall_patience > 0 or self.replay_old_fraction > 0
+        if (self.label_source in ("predictor", "critic") or self.stall_patience > 0 or self.replay_old_fraction > 0
                 or self.frontier_patience > 0):
             # Opt-in features only, so that default runs keep the summaries they had.
             entry.update({k: v for k, v in self._success_model_stats.items() if np.isfinite(v)})
@@ -520,6 +537,8 @@ class GoalGANCallback(BaseCallback):
         }
         if label_source == "predictor":
             return self.success_model.estimate(goals)
+        if label_source == "critic":
+            return self._critic_success(goals, records)
         if label_source in ("episodes", "both"):
             ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
             ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
@@ -536,6 +555,47 @@ class GoalGANCallback(BaseCallback):
             tries += self.n_rollouts
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(tries > 0, wins / np.maximum(tries, 1), np.nan)
+
+    @property
+    def _uses_critic_labels(self) -> bool:
+        return self.label_source == "critic" and self.sampler.uses_labels
+
+    def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
+        """The learner's critic value of pursuing each goal from a start state of the label env (a reset, no env
+        step): :func:`~sb3_goalgan.goalgan.critic_labels.start_state_values`; None for a learner without a critic."""
+        assert self.label_env is not None
+        if not has_critic(self.model):
+            return None
+        return start_state_values(self.model, self.label_env.env, goals, seed=int(self.rng.integers(2**31)))
+
+    def _predict_success(self, goals: np.ndarray) -> np.ndarray:
+        """Estimated success per goal by the label source's model: the calibrated critic (``"critic"``) or the
+        kernel success model (every other source)."""
+        if self._uses_critic_labels:
+            return self.critic_calibration.predict(self.goal_values(goals)) if len(goals) else np.zeros(0)
+        assert self.success_model is not None
+        return self.success_model.predict(goals)
+
+    def _critic_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
+        """``label_source="critic"``: score the last fit on the episodes that just finished (out of sample: logged
+        as ``curriculum/critic_brier``), refit the calibration on the recent outcomes with the current critic, and
+        rate ``goals`` by it."""
+        assert self.success_model is not None
+        stats = self._success_model_stats
+        if records and self.critic_calibration.n_fitted:
+            new_goals = np.concatenate([r["goal"] for r in records])
+            observed = np.concatenate([r["success"] for r in records]).astype(np.float64)
+            before = self._predict_success(new_goals)
+            stats.update(critic_brier=brier_score(before, observed), critic_observed_mean=float(observed.mean()),
+                         critic_predicted_mean=float(before.mean()))
+        past, outcomes, attempts = self.success_model.records()
+        recent = slice(max(0, len(outcomes) - self.critic_calibration_records), None)
+        if len(outcomes[recent]):
+            self.critic_calibration.fit(self.goal_values(past[recent]), outcomes[recent], attempts[recent])
+        predicted = self._predict_success(goals)
+        stats.update(critic_slope=self.critic_calibration.slope, critic_records=float(self.critic_calibration.n_fitted),
+                     success_model_mean=float(predicted.mean()) if len(goals) else float("nan"))
+        return predicted
 
     def _achieved_goals_of_current_policy(self, n_episodes: int) -> np.ndarray:
         """Every achieved goal along ``n_episodes`` rollouts of the current policy towards the env's goals."""
@@ -624,8 +684,7 @@ class GoalGANCallback(BaseCallback):
 
         :return: the goals and the share of candidates the model rates GOID
         """
-        assert self.success_model is not None
-        p = self.success_model.predict(candidates)
+        p = self._predict_success(candidates)
         is_goid = (p >= self.r_min) & (p <= self.r_max)
         order = self.rng.permutation(np.flatnonzero(is_goid))
         if prefer is not None:
@@ -711,6 +770,7 @@ class GoalGANCallback(BaseCallback):
             "episode_records": records,
             "sampler": self.sampler.state_dict(),
             "success_model": None if self.success_model is None else self.success_model.state_dict(),
+            "critic_calibration": self.critic_calibration.state_dict(),
             "old_goals": None if self.old_goals is None else self.old_goals.state_dict(),
             "stall_count": self.stall_count,
             "frontier_reach": self.frontier_reach,
@@ -743,6 +803,8 @@ class GoalGANCallback(BaseCallback):
         if state.get("old_goals") is not None:
             assert self.old_goals is not None
             self.old_goals.load_state_dict(state["old_goals"])
+        if state.get("critic_calibration") is not None:
+            self.critic_calibration.load_state_dict(state["critic_calibration"])
         self.stall_count = int(state.get("stall_count", 0))
         self.frontier_reach = int(state.get("frontier_reach", 0))
         self.frontier_count = int(state.get("frontier_count", 0))

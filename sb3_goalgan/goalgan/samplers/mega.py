@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch as th
 
 from sb3_goalgan.goalgan.samplers.base import GoalSampler, register_sampler
 
@@ -232,32 +231,8 @@ class MegaSampler(GoalSampler):
 
     def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
         """The critic's value of pursuing each goal from a start state of the label env (a reset, no env step):
-        ``min_i Q_i(s0, pi(s0, g), g)`` for off-policy actor-critics, ``V(s0, g)`` for on-policy ones, None for a
-        learner with neither."""
-        cb = self.callback
-        assert cb.label_env is not None
-        policy = cb.model.policy
-        critic = getattr(policy, "critic", None)
-        if critic is None and not hasattr(policy, "predict_values"):
-            return None
-        start, _ = cb.label_env.env.reset(seed=int(cb.rng.integers(2**31)))
-        obs = {key: np.repeat(np.asarray(value)[None], len(goals), axis=0) for key, value in start.items()}
-        obs["desired_goal"] = np.asarray(goals, dtype=obs["desired_goal"].dtype)
-        vec_normalize = cb.model.get_vec_normalize_env()
-        if vec_normalize is not None:
-            obs = vec_normalize.normalize_obs(obs)
-        with th.no_grad():
-            obs_tensor, _ = policy.obs_to_tensor(obs)
-            if critic is not None:
-                actions = policy._predict(obs_tensor, deterministic=True)
-                q = critic(obs_tensor, actions)
-                if isinstance(q, (tuple, list)):  # SAC / TD3: one (batch, 1) tensor per critic
-                    value = th.cat(list(q), dim=1).min(dim=1).values
-                else:  # TQC: (batch, n_critics, n_quantiles)
-                    value = q.reshape(len(goals), q.shape[1], -1).mean(dim=2).min(dim=1).values
-            else:
-                value = policy.predict_values(obs_tensor).reshape(-1)
-        return value.cpu().numpy().astype(np.float64)
+        :meth:`GoalGANCallback.goal_values <sb3_goalgan.goalgan.GoalGANCallback.goal_values>`."""
+        return self.callback.goal_values(goals)
 
     def sample(self, n: int) -> np.ndarray:
         cb = self.callback
