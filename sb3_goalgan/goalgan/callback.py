@@ -577,21 +577,32 @@ class GoalGANCallback(BaseCallback):
         return self.success_model.predict(goals)
 
     def _critic_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
-        """``label_source="critic"``: score the last fit on the episodes that just finished (out of sample: logged
-        as ``curriculum/critic_brier``), refit the calibration on the recent outcomes with the current critic, and
-        rate ``goals`` by it."""
+        """``label_source="critic"``: refit the calibration on the recent outcomes with the current critic and rate
+        ``goals`` by it.
+
+        Two out-of-sample scores on the episodes that just finished: ``curriculum/critic_brier``, the last
+        iteration's fit (with the current critic: it includes the critic's drift since), and
+        ``curriculum/critic_brier_held_out``, a fit on the earlier outcomes only, with the current critic, which is
+        how good the labels are on goals the fit has not seen.
+        """
         assert self.success_model is not None
         stats = self._success_model_stats
-        if records and self.critic_calibration.n_fitted:
-            new_goals = np.concatenate([r["goal"] for r in records])
-            observed = np.concatenate([r["success"] for r in records]).astype(np.float64)
+        new_goals = np.concatenate([r["goal"] for r in records]) if records else np.zeros((0, self.adapter.goal_dim))
+        observed = np.concatenate([r["success"] for r in records]).astype(np.float64) if records else np.zeros(0)
+        if len(observed) and self.critic_calibration.n_fitted:
             before = self._predict_success(new_goals)
             stats.update(critic_brier=brier_score(before, observed), critic_observed_mean=float(observed.mean()),
                          critic_predicted_mean=float(before.mean()))
         past, outcomes, attempts = self.success_model.records()
         recent = slice(max(0, len(outcomes) - self.critic_calibration_records), None)
-        if len(outcomes[recent]):
-            self.critic_calibration.fit(self.goal_values(past[recent]), outcomes[recent], attempts[recent])
+        past, outcomes, attempts = past[recent], outcomes[recent], attempts[recent]
+        if len(outcomes):
+            values = self.goal_values(past)
+            n_new = min(len(observed), len(outcomes))  # the newest records are these episodes (add appends)
+            if 0 < n_new < len(outcomes):
+                held_out = PlattCalibration().fit(values[:-n_new], outcomes[:-n_new], attempts[:-n_new])
+                stats["critic_brier_held_out"] = brier_score(held_out.predict(values[-n_new:]), outcomes[-n_new:])
+            self.critic_calibration.fit(values, outcomes, attempts)
         predicted = self._predict_success(goals)
         stats.update(critic_slope=self.critic_calibration.slope, critic_records=float(self.critic_calibration.n_fitted),
                      success_model_mean=float(predicted.mean()) if len(goals) else float("nan"))

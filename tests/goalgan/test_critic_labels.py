@@ -105,6 +105,7 @@ def test_labels_follow_the_calibrated_critic(tmp_path):
     cb._carried_records = [dict(goal_id=np.full(500, -1), goal=fresh, success=fresh_wins)]
     cb.outer_iteration()
     assert cb.label_history[-1]["critic_brier"] < 0.15  # a coin would score 0.25
+    assert cb.label_history[-1]["critic_brier_held_out"] < 0.15
     # The stall and frontier pushes rate their candidates with the same model.
     p = cb._predict_success(np.array([[0.0, 0.3], [0.0, 4.8]], dtype=np.float32))
     assert p[0] > 0.9 > 0.1 > p[1]
@@ -131,7 +132,7 @@ def test_critic_labels_train_end_to_end_and_survive_save_load(tmp_path, algo):
     model.learn(1536, callback=cb)
     assert cb.iteration >= 4 and cb.critic_calibration.n_fitted > 0
     assert all("critic_slope" in h for h in cb.label_history)
-    assert any("critic_brier" in h for h in cb.label_history)
+    assert any("critic_brier" in h and "critic_brier_held_out" in h for h in cb.label_history)
     means = [h["success_model_mean"] for h in cb.label_history]
     assert all(0.0 < m < 1.0 for m in means)  # graded, not 0 / 1
     cb.save(tmp_path / "curriculum.pt")
