@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 from aggregate import aggregate, finished_jobs, headline_table, load_groups
-from suites import PREDICTOR, TARGET_VARIANTS
+from suites import CRITIC, PREDICTOR, TARGET_VARIANTS
 from targets import longest_goid_drought, stable, write_targets
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
@@ -54,6 +54,11 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-predictor/goalgan", "goalgan", "uniform_feasible", "mega"],
          threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag predictor "
                                 f"--overrides '{_PREDICTOR_JSON}'"),
+    dict(title="U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with critic labels", suite="umaze_sac_neg",
+         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-critic/goalgan", "umaze_sac_neg-predictor/goalgan",
+                                            "uniform_feasible", "mega"],
+         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag critic "
+                                f"--overrides '{json.dumps(CRITIC)}'"),
     dict(title="Multi-path maze (PointMaze_Medium), TRPO", suite="medium_trpo", env="PointMaze_Medium-v3",
          methods=["goalgan", "uniform", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.9,
          command=f"{_RUN} --suite medium_trpo"),

@@ -77,6 +77,9 @@ _ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
 # old goals replayed against forgetting. Goal GAN's only: the baselines keep the entry's settings.
 PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
                                 replay_old_fraction=0.2)}
+# PREDICTOR with the labels from the learner's critic, calibrated on the episodes (label_source="critic"), instead of
+# the kernel success model: a critic trained with HER on every achieved goal knows goals no episode was sent to.
+CRITIC = {"curriculum": dict(PREDICTOR["curriculum"], label_source="critic")}
 # The multi-path maze's Goal GAN with 200 goals per iteration (20 gave each goal too few attempts for the success
 # model), the frontier push when the GOID share stays low and noisy goals reflected back into the goal box rather
 # than clipped onto its walls. Chosen on seed 2 (session 25); seeds 0 and 1 were run after it with no change.
