@@ -589,21 +589,25 @@ class GoalGANCallback(BaseCallback):
         stats = self._success_model_stats
         new_goals = np.concatenate([r["goal"] for r in records]) if records else np.zeros((0, self.adapter.goal_dim))
         observed = np.concatenate([r["success"] for r in records]).astype(np.float64) if records else np.zeros(0)
-        if len(observed) and self.critic_calibration.n_fitted:
-            before = self._predict_success(new_goals)
-            stats.update(critic_brier=brier_score(before, observed), critic_observed_mean=float(observed.mean()),
-                         critic_predicted_mean=float(before.mean()))
         past, outcomes, attempts = self.success_model.records()
         recent = slice(max(0, len(outcomes) - self.critic_calibration_records), None)
         past, outcomes, attempts = past[recent], outcomes[recent], attempts[recent]
+        # One critic pass from one start state for all three goal sets, so that the scores, the fit and the labels
+        # all use the same s0 (each reset of the label env draws its own start).
+        every_goal = np.concatenate([new_goals, past, goals]).astype(np.float64)
+        all_values = self.goal_values(every_goal) if len(every_goal) else np.zeros(0)
+        new_values, values, goal_values = np.split(all_values, [len(new_goals), len(new_goals) + len(past)])
+        if len(observed) and self.critic_calibration.n_fitted:
+            before = self.critic_calibration.predict(new_values)
+            stats.update(critic_brier=brier_score(before, observed), critic_observed_mean=float(observed.mean()),
+                         critic_predicted_mean=float(before.mean()))
         if len(outcomes):
-            values = self.goal_values(past)
             n_new = min(len(observed), len(outcomes))  # the newest records are these episodes (add appends)
             if 0 < n_new < len(outcomes):
                 held_out = PlattCalibration().fit(values[:-n_new], outcomes[:-n_new], attempts[:-n_new])
                 stats["critic_brier_held_out"] = brier_score(held_out.predict(values[-n_new:]), outcomes[-n_new:])
             self.critic_calibration.fit(values, outcomes, attempts)
-        predicted = self._predict_success(goals)
+        predicted = self.critic_calibration.predict(goal_values) if len(goals) else np.zeros(0)
         stats.update(critic_slope=self.critic_calibration.slope, critic_records=float(self.critic_calibration.n_fitted),
                      success_model_mean=float(predicted.mean()) if len(goals) else float("nan"))
         return predicted

@@ -103,7 +103,13 @@ def test_labels_follow_the_calibrated_critic(tmp_path):
     fresh = rng.uniform(-5.0, 5.0, size=(500, 2)).astype(np.float32)
     fresh_wins = rng.random(500) < 1.0 / (1.0 + np.exp(3.0 * (np.linalg.norm(fresh, axis=1) - 2.0)))
     cb._carried_records = [dict(goal_id=np.full(500, -1), goal=fresh, success=fresh_wins)]
+    passes = []
+    critic_pass = cb.goal_values
+    cb.goal_values = lambda goals: passes.append(len(goals)) or critic_pass(goals)
     cb.outer_iteration()
+    # The score, the refit and the labels come from one critic pass (one start state): new episodes, the
+    # calibration window, the goal set.
+    assert passes == [500 + 2000 + 30]
     assert cb.label_history[-1]["critic_brier"] < 0.15  # a coin would score 0.25
     assert cb.label_history[-1]["critic_brier_held_out"] < 0.15
     # The stall and frontier pushes rate their candidates with the same model.
