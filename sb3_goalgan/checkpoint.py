@@ -8,6 +8,13 @@ their place; the previous snapshot is kept until the next one is complete. At lo
 manifest matches its files (and whose loaded parts agree with the manifest's counts) is used; a damaged one is
 reported, naming the file and what is wrong, and the previous one is tried.
 
+Every part the package writes itself (``rng.pt``, the curriculum's ``callback.pt``) is read back with
+``torch.load(weights_only=True)``: tensors and plain containers only, so a snapshot taken from someone else cannot
+run code through them; a part that does not load that way is refused, naming it. Only the files the manifest lists
+are ever read, each after its size and SHA-256 are checked. The SB3 model zip, the replay buffer and VecNormalize's
+statistics are pickles by SB3's design (``model.zip``'s ``data`` holds cloudpickled objects): take those only from
+people you trust.
+
 Results files (CSV, JSON) that a job rewrites are written the same way
 (:func:`sb3_goalgan.common.io.atomic_write_text`): a reader sees the old file or the new one.
 
@@ -20,10 +27,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import random
 import re
 import shutil
 import warnings
+import zipfile
 from typing import Any
 
 import numpy as np
@@ -37,6 +46,9 @@ from sb3_goalgan.common.io import DamagedFileError, fsync_dir, read_json
 MANIFEST = "manifest.json"
 FORMAT = 1
 _SNAPSHOT = re.compile(r"^ckpt-(\d{6,})$")
+#: The files a snapshot may hold: a manifest listing any other name (a path, a file of another kind) is refused.
+PART_NAMES = ("model.zip", "replay_buffer.pkl", "vecnormalize.pkl", "callback.pt", "rng.pt")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
 class CheckpointError(RuntimeError):
@@ -94,6 +106,54 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _rng_states() -> dict[str, Any]:
+    """The global torch / numpy / python RNG states as a tensor and plain containers (``weights_only``-loadable):
+    numpy's is its bit generator's state dict with the key as a list of ints, python's a tuple of ints."""
+    numpy_state = np.random.get_state(legacy=False)
+    numpy_state["state"] = dict(numpy_state["state"], key=[int(k) for k in numpy_state["state"]["key"]])
+    version, internal, gauss = random.getstate()
+    return {"torch": th.get_rng_state(), "numpy": numpy_state, "python": (version, tuple(internal), gauss)}
+
+
+def _read_rng_states(path: str) -> dict[str, Any]:
+    """The RNG states of ``rng.pt``, loaded with ``weights_only=True`` and checked, so that restoring them cannot
+    fail after the model has loaded. Files of the earlier layout (numpy's legacy tuple holding an array) load
+    through torch's safe globals for plain numpy arrays."""
+    try:
+        with th.serialization.safe_globals([np._core.multiarray._reconstruct, np.ndarray, np.dtype,
+                                            type(np.dtype(np.uint32))]):
+            rng = th.load(path, weights_only=True)
+    except Exception as exc:  # weights_only refusals are UnpicklingError, damage many kinds
+        raise CheckpointError(f"{path}: not loadable with torch.load(weights_only=True) ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0][:200]})") from exc
+    if not (isinstance(rng, dict) and {"torch", "numpy", "python"} <= set(rng)):
+        raise CheckpointError(f"{path}: not an RNG state file (expected a dict with torch, numpy, python)")
+    if not (isinstance(rng["torch"], th.Tensor) and rng["torch"].dtype == th.uint8):
+        raise CheckpointError(f"{path}: torch: expected a uint8 tensor, got {type(rng['torch']).__name__}")
+    # Restored on scratch generators first: a malformed state raises here, naming the file.
+    for key, check in (("numpy", lambda state: np.random.RandomState().set_state(state)),
+                       ("python", lambda state: random.Random().setstate(state))):
+        try:
+            state = rng[key]
+            if key == "numpy" and isinstance(state, dict) and isinstance(state.get("state"), dict):
+                state = dict(state, state=dict(state["state"], key=np.asarray(state["state"]["key"], np.uint32)))
+                rng[key] = state
+            check(state)
+        except (TypeError, ValueError, KeyError, OverflowError) as exc:
+            raise CheckpointError(f"{path}: {key}: not a valid RNG state ({exc})") from exc
+    try:
+        th.Generator().set_state(rng["torch"])
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: torch: not a valid RNG state ({exc})") from exc
+    return rng
+
+
+def _set_rng_states(rng: dict[str, Any]) -> None:
+    th.set_rng_state(rng["torch"])
+    np.random.set_state(rng["numpy"])
+    random.setstate(rng["python"])
+
+
 # -- checkpoints ----------------------------------------------------------------------------------------------------
 class TrainingCheckpoint:
     """Model, replay buffer, VecNormalize statistics, a curriculum callback, RNG states and the job's own progress
@@ -139,7 +199,20 @@ class TrainingCheckpoint:
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or not isinstance(
                 manifest.get("files"), dict):
             raise CheckpointError(f"{manifest_path}: not a format-{FORMAT} checkpoint manifest")
+        for key in ("counts", "meta"):
+            if not isinstance(manifest.get(key), dict):
+                raise CheckpointError(f"{manifest_path}: '{key}' must be an object, got {manifest.get(key)!r:.80}")
+        if not isinstance(manifest["counts"].get("num_timesteps"), int):
+            raise CheckpointError(f"{manifest_path}: counts.num_timesteps must be an int, "
+                                  f"got {manifest['counts'].get('num_timesteps')!r:.80}")
         for name, expected in manifest["files"].items():
+            if name not in PART_NAMES:
+                raise CheckpointError(f"{manifest_path}: lists {name!r:.80}, not a checkpoint part (one of "
+                                      f"{', '.join(PART_NAMES)})")
+            if not (isinstance(expected, dict) and isinstance(expected.get("size"), int)
+                    and isinstance(expected.get("sha256"), str) and _SHA256.match(expected["sha256"])):
+                raise CheckpointError(f"{manifest_path}: the entry of {name} must be {{\"size\": int, \"sha256\": "
+                                      f"64 hex digits}}, got {expected!r:.120}")
             file_path = os.path.join(path, name)
             if not os.path.exists(file_path):
                 raise CheckpointError(f"{file_path}: missing (listed in {MANIFEST})")
@@ -214,8 +287,7 @@ class TrainingCheckpoint:
             counts["vecnormalize_count"] = _normalizer_count(venv)
         if callback is not None:
             callback.save(os.path.join(staging, "callback.pt"))
-        th.save(dict(torch=th.get_rng_state(), numpy=np.random.get_state(), python=random.getstate()),
-                os.path.join(staging, "rng.pt"))
+        th.save(_rng_states(), os.path.join(staging, "rng.pt"))
         files = {}
         for name in sorted(os.listdir(staging)):
             size, sha = _digest(os.path.join(staging, name))
@@ -235,7 +307,7 @@ class TrainingCheckpoint:
 
     # -- loading ----------------------------------------------------------------------------------------------------
     def _load_snapshot(self, path: str, manifest: dict[str, Any], model_class: type[BaseAlgorithm], venv: VecEnv,
-                       callback: Any, load_kwargs: dict[str, Any]) -> tuple[Any, VecEnv]:
+                       callback: Any, load_kwargs: dict[str, Any]) -> tuple[Any, VecEnv, dict[str, Any]]:
         files = manifest["files"]
 
         def need(name: str) -> str:
@@ -263,7 +335,7 @@ class TrainingCheckpoint:
                                       f"(full={counts.get('replay_buffer_full')})")
         if callback is not None:
             callback.load(need("callback.pt"))
-        return model, venv
+        return model, venv, _read_rng_states(need("rng.pt"))
 
     def load(self, model_class: type[BaseAlgorithm], venv: VecEnv, callback: Any = None,
              **load_kwargs: Any) -> tuple[Any, VecEnv, dict[str, Any]]:
@@ -277,16 +349,15 @@ class TrainingCheckpoint:
             try:
                 cached = self._verified is not None and self._verified[0] == path
                 manifest = self._verified[1] if cached else self.verify(path)  # type: ignore[index]
-                model, loaded_venv = self._load_snapshot(path, manifest, model_class, venv, callback, load_kwargs)
-            except (CheckpointError, OSError, EOFError, ValueError, RuntimeError) as exc:
+                model, loaded_venv, rng = self._load_snapshot(path, manifest, model_class, venv, callback,
+                                                              load_kwargs)
+            except (CheckpointError, OSError, EOFError, ValueError, RuntimeError, KeyError, TypeError,
+                    pickle.UnpicklingError, zipfile.BadZipFile) as exc:
                 errors.append(str(exc))
                 failed.append(path)
                 warnings.warn(f"skipping a checkpoint that does not load: {exc}", stacklevel=2)
                 continue
-            rng = th.load(os.path.join(path, "rng.pt"), weights_only=False)
-            th.set_rng_state(rng["torch"])
-            np.random.set_state(rng["numpy"])
-            random.setstate(rng["python"])
+            _set_rng_states(rng)
             self._verified = (path, manifest)
             # Newer snapshots that failed are dropped (reported above): left in place they would count among the
             # ``keep`` newest at the next save and push the good one just loaded out.

@@ -238,3 +238,79 @@ def test_job_killed_during_a_write_resumes_consistently(tmp_path, stage, at):
     leftovers = [n for n in os.listdir(ckpt.folder) if not n.startswith("ckpt-")]
     assert leftovers == [] and len(os.listdir(ckpt.folder)) <= 2
     assert np.isfinite(float(rows[-1]["coverage"]))
+
+
+class _WritesMarker:
+    """Unpickling this object calls ``open(marker, "w")``, creating the marker file: proof that code ran."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return open, (self.marker, "w")
+
+
+def _relist(snapshot: str, name: str) -> None:
+    """Edit the manifest so that it vouches for ``name`` as it is now (what a forger would do)."""
+    from sb3_goalgan.checkpoint import _digest
+
+    manifest_path = os.path.join(snapshot, "manifest.json")
+    manifest = json.load(open(manifest_path))
+    size, sha = _digest(os.path.join(snapshot, name))
+    manifest["files"][name] = {"size": size, "sha256": sha}
+    atomic_write_text(manifest_path, json.dumps(manifest))
+
+
+def test_parts_load_without_running_code_and_only_listed_files_are_read(tmp_path):
+    import pickle
+
+    import torch as th
+
+    env = make_curriculum_env(PM2, seed=0)
+    model = _sac(env, 100)
+    ckpt = TrainingCheckpoint(str(tmp_path / "job"))
+    first = ckpt.save(model, {"step": 100})
+    model.learn(100, reset_num_timesteps=False)
+    second = ckpt.save(model, {"step": 200})
+    marker = tmp_path / "marker"
+
+    # The RNG states are plain containers: they load with weights_only=True and restore exactly.
+    rng = th.load(os.path.join(second, "rng.pt"), weights_only=True)
+    assert isinstance(rng["numpy"]["state"]["key"], list) and isinstance(rng["python"], tuple)
+
+    # A file the manifest does not list is never read, whatever its name.
+    for name in ("callback.pt", "payload.pkl"):
+        with open(os.path.join(second, name), "wb") as f:
+            pickle.dump(_WritesMarker(str(marker)), f)
+    loaded, _, meta = TrainingCheckpoint(ckpt.folder).load(SAC, make_curriculum_env(PM2, seed=0))
+    assert meta["step"] == 200 and not marker.exists()
+    for name in ("callback.pt", "payload.pkl"):
+        os.remove(os.path.join(second, name))
+
+    # An rng.pt replaced by a pickle payload, with the manifest edited to match: refused by weights_only, nothing
+    # runs, the previous snapshot is used and stays intact.
+    before = {n: open(os.path.join(first, n), "rb").read() for n in os.listdir(first)}
+    with open(os.path.join(second, "rng.pt"), "wb") as f:
+        th.save({"torch": _WritesMarker(str(marker))}, f)
+    _relist(second, "rng.pt")
+    with pytest.warns(UserWarning, match=r"rng.pt: not loadable with torch.load\(weights_only=True\)"):
+        _, _, meta = TrainingCheckpoint(ckpt.folder).load(SAC, make_curriculum_env(PM2, seed=0))
+    assert meta["step"] == 100 and not marker.exists()
+    assert {n: open(os.path.join(first, n), "rb").read() for n in os.listdir(first)} == before
+
+    # A manifest naming a path or an unknown part is refused before anything is read.
+    manifest_path = os.path.join(first, "manifest.json")
+    manifest = json.load(open(manifest_path))
+    for bad_name in ("../../elsewhere.pkl", "extra.pkl"):
+        edited = dict(manifest, files={**manifest["files"], bad_name: {"size": 1, "sha256": "0" * 64}})
+        atomic_write_text(manifest_path, json.dumps(edited))
+        with pytest.raises(CheckpointError, match="not a checkpoint part"):
+            TrainingCheckpoint.verify(first)
+    for bad_entry in ({"size": "1"}, None, {"size": 1, "sha256": "x"}):
+        edited = dict(manifest, files={**manifest["files"], "model.zip": bad_entry})
+        atomic_write_text(manifest_path, json.dumps(edited))
+        with pytest.raises(CheckpointError, match="the entry of model.zip must be"):
+            TrainingCheckpoint.verify(first)
+    atomic_write_text(manifest_path, json.dumps(dict(manifest, counts=[])))
+    with pytest.raises(CheckpointError, match="'counts' must be an object"):
+        TrainingCheckpoint.verify(first)
