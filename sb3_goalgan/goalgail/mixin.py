@@ -262,6 +262,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self.bc_q_filter = bc_q_filter
         self.target_q_clip = None if target_q_clip is None else tuple(target_q_clip)
         self.discriminator: GoalDiscriminator | None = None
+        #: The learner class, saved in the zip's ``data`` so that ``load`` by another goalGAIL learner is refused
+        #: (DDPG and TD3 share one policy class, so the policy alone cannot tell them apart).
+        self.goalgail_learner = type(self).__qualname__
         # Set up by ``_setup_model`` (not saved): the BC hook's handle, the demo rows of the last sampled batch
         # (for the BC term), and the statistics of the current ``train`` call.
         self._bc_hook: th.utils.hooks.RemovableHandle | None = None
@@ -736,6 +739,15 @@ class GoalGAILMixin(OffPolicyAlgorithm):
                 "(mode, demo_batch_size, gail_weight, ...) and no discriminator; load it with that algorithm's class"
             )
         saved_module, own_module = _policy_module(data), cls.policy_aliases["MultiInputPolicy"].__module__
+        saved_learner = data.get("goalgail_learner") if data is not None else None
+        if data is not None and saved_learner is None and saved_module == own_module:
+            saved_learner = _guess_goalgail_learner(data)  # zips saved before the learner class was recorded
+        if saved_learner is not None and saved_learner != cls.__qualname__:
+            raise ValueError(
+                f"{name} was saved by {saved_learner}, not by {cls.__qualname__}: load it with "
+                f"{saved_learner}.load (its learner's settings, e.g. TD3's policy_delay and target noise, would "
+                "otherwise train under another algorithm)"
+            )
         if saved_module and saved_module != own_module:
             raise ValueError(
                 f"{name} was saved by a goalGAIL learner with a policy from {saved_module}, not by {cls.__name__} "
@@ -918,6 +930,15 @@ def _policy_module(data: dict[str, Any] | None) -> str:
     """The module of the policy class a zip's ``data`` names ("" if unknown)."""
     policy = data.get("policy_class") if data is not None else None
     return policy.get("__module__", "") if isinstance(policy, dict) else ""
+
+
+def _guess_goalgail_learner(data: dict[str, Any]) -> str | None:
+    """The goalGAIL learner of a zip that does not record it, from its settings: DDPG is TD3 with
+    ``policy_delay=1`` and no target noise (SB3's DDPG); ``None`` where the settings do not tell."""
+    if "policy_delay" not in data:
+        return None
+    ddpg = data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0
+    return "GoalGAIL" if ddpg else "GoalGAILTD3"
 
 
 def _guess_algorithm(data: dict[str, Any]) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import zipfile
 from typing import Any
@@ -223,3 +224,34 @@ def test_reset_then_add_samples_like_a_fresh_buffer(strategy: str) -> None:
                 assert th.equal(batches[0].next_observations[key], other.next_observations[key]), (seed, key)
             for name in ("actions", "rewards", "dones"):
                 assert th.equal(getattr(batches[0], name), getattr(other, name)), (seed, name)
+
+
+def test_load_by_another_goalgail_learner_names_both(tmp_path) -> None:
+    from sb3_goalgan.goalgail import GoalGAILTD3
+
+    venv = _venv()
+    kwargs = dict(demonstrations=counting_demos(2), learning_starts=10, batch_size=8, demo_batch_size=4,
+                  buffer_size=200, policy_kwargs=dict(net_arch=[8]), disc_net_arch=[8], device="cpu")
+    td3_path, ddpg_path = tmp_path / "t.zip", tmp_path / "d.zip"
+    GoalGAILTD3("MultiInputPolicy", venv, **kwargs).save(td3_path)
+    GoalGAIL("MultiInputPolicy", venv, **kwargs).save(ddpg_path)
+    with pytest.raises(ValueError, match=f"{td3_path} was saved by GoalGAILTD3, not by GoalGAIL"):
+        GoalGAIL.load(td3_path, env=venv, device="cpu")
+    with pytest.raises(ValueError, match=f"{ddpg_path} was saved by GoalGAIL, not by GoalGAILTD3"):
+        GoalGAILTD3.load(ddpg_path, env=venv, device="cpu")
+    assert GoalGAILTD3.load(td3_path, env=venv, device="cpu").policy_delay == 2
+    assert GoalGAIL.load(ddpg_path, env=venv, device="cpu").policy_delay == 1
+    DDPG.load(ddpg_path, env=venv, device="cpu")  # DDPG still reads a GoalGAIL zip (its policy)
+
+    # A zip saved before the learner class was recorded: told apart by its settings.
+    old = tmp_path / "t_old.zip"
+    with zipfile.ZipFile(td3_path) as src, zipfile.ZipFile(old, "w") as dst:
+        for member in src.namelist():
+            raw = src.read(member)
+            if member == "data":
+                data = json.loads(raw)
+                del data["goalgail_learner"]
+                raw = json.dumps(data).encode()
+            dst.writestr(member, raw)
+    with pytest.raises(ValueError, match="was saved by GoalGAILTD3, not by GoalGAIL"):
+        GoalGAIL.load(old, env=venv, device="cpu")
