@@ -22,6 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from sb3_goalgan.common.finite import check_finite_values
 from sb3_goalgan.demos.dataset import Demonstrations
 
 RELABEL_DONE_MODES = ("stored", "success")
@@ -172,6 +173,8 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         self.success_reward = success_reward
         self.demonstrations: Demonstrations | None = None
         self.set_demonstrations(demonstrations)
+        #: Calls of :meth:`add` so far (vec-env steps stored), named by the non-finite check.
+        self.n_adds = 0
         # Flat indices of the sampleable agent transitions (ep_length > 0), cached: SB3 rescans the whole
         # (buffer_size, n_envs) array on every sample, which dominates sampling for a 1e6 buffer.
         self._valid_indices: np.ndarray | None = None
@@ -184,7 +187,7 @@ class DemoHerReplayBuffer(HerReplayBuffer):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # (buffers pickled before these attributes existed)
-        super().__setstate__({"sample_hook": None, "batch_size_includes_demos": False, **state})
+        super().__setstate__({"sample_hook": None, "batch_size_includes_demos": False, "n_adds": 0, **state})
 
     def add(  # type: ignore[override]
         self,
@@ -195,6 +198,20 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        """SB3's ``add``, refusing non-finite observations, actions and rewards.
+
+        :raises NonFiniteError: naming the key (e.g. ``next_obs['achieved_goal']``, ``reward``), the env index and
+            the step (the count of ``add`` calls of this buffer): stored, a NaN reaches the critic's targets and
+            turns every weight into NaN within a few gradient steps
+        """
+        values: dict[str, Any] = {"reward": reward, "action": action}
+        for key, value in obs.items():
+            values[f"obs[{key!r}]"] = value
+        for key, value in next_obs.items():
+            values[f"next_obs[{key!r}]"] = value
+        check_finite_values(type(self).__name__ + ".add", f"step {self.n_adds} (buffer row {self.pos})", values,
+                            per_env=True)
+        self.n_adds += 1
         # ep_length changes only when an episode ends, or when an old episode is overwritten (full buffer).
         if self.full or np.any(done):
             self._valid_indices = None

@@ -255,3 +255,43 @@ def test_load_by_another_goalgail_learner_names_both(tmp_path) -> None:
             dst.writestr(member, raw)
     with pytest.raises(ValueError, match="was saved by GoalGAILTD3, not by GoalGAIL"):
         GoalGAIL.load(old, env=venv, device="cpu")
+
+
+class EveryFifthRewardNaN(gym.Wrapper):
+    """Every fifth reward of the env below is NaN (a broken reward function)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.steps = 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        return obs, (float("nan") if self.steps % 5 == 0 else reward), terminated, truncated, info
+
+
+def test_nan_rewards_stop_learn_with_the_key_env_and_step() -> None:
+    from sb3_goalgan.common.finite import NonFiniteError
+
+    venv = DummyVecEnv([lambda: CountingGoalEnv(EP_LEN), lambda: EveryFifthRewardNaN(CountingGoalEnv(EP_LEN))])
+    model = GoalGAIL("MultiInputPolicy", venv, demonstrations=counting_demos(), **TINY)
+    # The fifth step of env 1 is the fifth add (step 4, counting from 0): the error comes before any gradient step
+    # that could spread the NaN into the weights.
+    with pytest.raises(NonFiniteError, match=r"DemoHerReplayBuffer.add: reward is not finite \(nan\) for env index 1 "
+                                             r"at step 4 \(buffer row 4\)"):
+        model.learn(400)
+    assert all(th.isfinite(p).all() for p in model.policy.parameters())
+
+
+def test_nan_observations_stop_add_naming_the_key() -> None:
+    from sb3_goalgan.common.finite import NonFiniteError
+
+    venv = _venv(n_envs=2)
+    buffer = DemoHerReplayBuffer(100, venv.observation_space, venv.action_space, venv, n_envs=2, device="cpu")
+    obs = {key: np.zeros((2, 2)) for key in ("observation", "achieved_goal", "desired_goal")}
+    bad = {**obs, "desired_goal": np.array([[0.0, 0.0], [np.inf, 0.0]])}
+    args = (np.zeros((2, 2), np.float32), np.zeros(2, np.float32), np.zeros(2, bool), [{}, {}])
+    buffer.add(obs, obs, *args)
+    with pytest.raises(NonFiniteError, match=r"next_obs\['desired_goal'\] is not finite .* for env index 1 at step 1"):
+        buffer.add(obs, bad, *args)
+    assert buffer.pos == 1  # nothing of the bad step was stored
