@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from sb3_goalgan.common.finite import first_nonfinite_row
+
 OBS_KEYS = ("observation", "achieved_goal", "desired_goal")
 
 
@@ -101,13 +103,13 @@ class Demonstrations:
             raise DemonstrationError(f"episode_lengths sum to {n_obs - lengths.size} actions, beyond int64")
         self.episode_lengths = lengths.astype(np.int64)
         for key in OBS_KEYS:
-            setattr(self, key, _float_rows(key, getattr(self, key), n_obs, "sum of L_i + 1"))
+            setattr(self, key, _float_rows(key, getattr(self, key), n_obs, "sum of L_i + 1", lengths + 1))
         if self.achieved_goal.shape[1] != self.desired_goal.shape[1]:
             raise DemonstrationError(
                 f"achieved_goal dim {self.achieved_goal.shape[1]} != desired_goal dim {self.desired_goal.shape[1]}"
             )
         if self.actions is not None:
-            self.actions = _float_rows("actions", self.actions, self.n_transitions, "sum of L_i")
+            self.actions = _float_rows("actions", self.actions, self.n_transitions, "sum of L_i", lengths)
         if self.success is not None:
             succ = _as_array("success", self.success)
             if succ.shape != lengths.shape:
@@ -258,10 +260,12 @@ def _as_array(key: str, value: object) -> np.ndarray:
         raise DemonstrationError(f"{key} is not an array ({exc})") from exc
 
 
-def _float_rows(key: str, value: object, n_rows: int, why: str) -> np.ndarray:
+def _float_rows(key: str, value: object, n_rows: int, why: str, rows_per_episode: np.ndarray) -> np.ndarray:
     """``value`` checked to be a finite 2-D float array of ``n_rows`` rows and at least one column, as float32.
 
     :param why: how ``n_rows`` follows from ``episode_lengths``, for the message
+    :param rows_per_episode: rows of each episode (``L_i + 1`` observations or ``L_i`` actions), to name the
+        episode and step of a non-finite value
     """
     arr = _as_array(key, value)
     if arr.ndim != 2:
@@ -277,7 +281,11 @@ def _float_rows(key: str, value: object, n_rows: int, why: str) -> np.ndarray:
         out = arr.astype(np.float32)
     if not np.isfinite(out).all():
         # Checked after the cast: a finite float64 beyond float32's range would become inf.
-        raise DemonstrationError(f"{key} contains NaN or inf (or values beyond float32 range)")
+        row = first_nonfinite_row(out)
+        episode = int(np.searchsorted(np.cumsum(rows_per_episode), row, side="right"))
+        step = row - int(np.sum(rows_per_episode[:episode]))
+        raise DemonstrationError(f"{key} contains NaN or inf (or values beyond float32 range): row {row}, "
+                                 f"episode {episode}, step {step}: {out[row]}")
     return out
 
 

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
+from sb3_goalgan.common.finite import all_finite, check_finite_values
 from sb3_goalgan.goals import make_adapter
 from sb3_goalgan.goals.base import GoalAdapter, check_goals, unwrapped_chain
 
@@ -44,6 +45,12 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         relabelled done flags, is :class:`~sb3_goalgan.goalgail.DemoHerReplayBuffer`'s ``relabel_done="success"``.)
     :param terminate_on_success: end the episode once the goal is reached (``continuing_task=False`` style)
     :param adapter_kwargs: passed to :func:`~sb3_goalgan.goals.make_adapter` (e.g. a fixed start)
+    :param env_index: this env's index in its VecEnv, named by the error a non-finite observation or reward raises
+        (:meth:`set_env_index` sets it later, e.g. ``venv.env_method("set_env_index", i, indices=[i])``)
+
+    Observations (every key) and rewards are checked to be finite at every reset and step, where they enter:
+    :class:`~sb3_goalgan.common.finite.NonFiniteError` names the key, the env index and the step (a NaN passed on
+    would reach the learner's networks and turn their weights into NaN, with no error).
     """
 
     def __init__(
@@ -53,11 +60,13 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         reward_type: str = "env",
         terminate_on_success: bool = True,
         adapter_kwargs: dict[str, Any] | None = None,
+        env_index: int | None = None,
     ):
         # Recorded so gymnasium can re-create the wrapper from the env's spec; a given adapter object is not
         # recorded (it belongs to this env), a re-created wrapper detects its own.
         gym.utils.RecordConstructorArgs.__init__(
-            self, reward_type=reward_type, terminate_on_success=terminate_on_success, adapter_kwargs=adapter_kwargs
+            self, reward_type=reward_type, terminate_on_success=terminate_on_success, adapter_kwargs=adapter_kwargs,
+            env_index=env_index,
         )
         gym.Wrapper.__init__(self, env)
         self.adapter = adapter if adapter is not None else make_adapter(env, **(adapter_kwargs or {}))
@@ -69,6 +78,9 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._goal_id = -1
         self._reached = False
         self._records: list[tuple[int, np.ndarray, bool]] = []
+        self.env_index = env_index
+        self._episodes = 0  # resets so far, and steps of the current episode: named by the non-finite check
+        self._episode_step = 0
 
     # -- called by the curriculum through env_method ------------------------------------------------------------
     def set_goals(self, goals: np.ndarray | None) -> None:
@@ -87,6 +99,10 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"GoalCurriculumWrapper.set_goals: goals must hold at least one goal, got shape {goals.shape}"
             )
         self.goals = goals
+
+    def set_env_index(self, env_index: int | None) -> None:
+        """Set the index of this env in its VecEnv (only named in error messages)."""
+        self.env_index = env_index
 
     def set_reward_type(self, reward_type: str) -> None:
         if reward_type not in REWARD_TYPES:
@@ -122,17 +138,35 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._goal_id = int(self._rng.integers(len(self.goals)))
             self._goal = self.goals[self._goal_id].copy()
             obs, info = self.adapter.reset_to_goal(self.env, self._goal, seed=seed, options=options)
+        self._episodes += 1
+        self._episode_step = 0
+        self._check_finite(obs, None)
         self._reached = bool(self.adapter.success(obs["achieved_goal"], self._goal))
         return obs, info
+
+    def _check_finite(self, obs: dict[str, Any], reward: Any) -> None:
+        """Raise NonFiniteError if an observation key or the reward is NaN / inf (one isfinite per key: cheap)."""
+        if (reward is None or all_finite(reward)) and all(all_finite(value) for value in obs.values()):
+            return
+        values = {f"observation[{key!r}]": value for key, value in obs.items()}
+        if reward is not None:
+            values = {"reward": reward, **values}
+        where = "the reset" if reward is None else f"step {self._episode_step}"
+        index = "unknown (see set_env_index)" if self.env_index is None else self.env_index
+        env_id = self.env.spec.id if self.env.spec is not None else type(self.env.unwrapped).__name__
+        check_finite_values(f"GoalCurriculumWrapper ({env_id})",
+                            f"{where} of episode {self._episodes - 1} (env index {index})", values)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         assert self._goal is not None, "call reset() before step()"
+        self._episode_step += 1
         inner_done = terminated or truncated
         self._reached = self._reached or bool(self.adapter.success(obs["achieved_goal"], self._goal))
         if self.reward_type != "env":
             reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
         reward = float(reward)  # some robotics envs return numpy scalars; gymnasium's API wants a float
+        self._check_finite(obs, reward)
         if self.terminate_on_success and self._reached:
             terminated = True
         # SB3's Monitor reads is_success at the episode's end: report "reached at any step".
