@@ -100,22 +100,36 @@ DEFAULT_LOCKSTEP_ENVS = 16
 
 
 def _lockstep_envs(env: gym.Env, n_envs: int | None) -> list[gym.Env]:
-    """``env`` plus ``n_envs - 1`` copies re-made from its spec (only if its wrappers are all transparent)."""
+    """``n_envs`` copies of ``env`` re-made from its spec, so that ``env`` itself is never stepped; ``[env]`` if it
+    can't be copied (no spec, or wrappers that may change observations) and is not a training env.
+
+    :raises ValueError: ``n_envs > 1`` for an env that can't be copied, or an env that can't be copied and is
+        wrapped in SB3's ``Monitor`` (a training env: stepping it would leave its episode changed under the learner)
+    """
     copyable = getattr(env, "spec", None) is not None and _has_transparent_wrappers(env)
-    if n_envs is None:
-        n_envs = DEFAULT_LOCKSTEP_ENVS if copyable else 1
-    if n_envs <= 1:
-        return [env]
     if not copyable:
-        raise ValueError(
-            f"evaluate_coverage: can't copy {type(env.unwrapped).__name__} for n_envs={n_envs}: it has no spec or "
-            "wrappers that may change observations; pass a sequence of envs instead"
-        )
+        if n_envs is not None and n_envs > 1:
+            raise ValueError(
+                f"evaluate_coverage: can't copy {type(env.unwrapped).__name__} for n_envs={n_envs}: it has no spec or "
+                "wrappers that may change observations; pass a sequence of envs instead"
+            )
+        if any(isinstance(wrapper, Monitor) for wrapper in unwrapped_chain(env)):
+            raise ValueError(
+                f"evaluate_coverage: {_env_label(env)} is wrapped in SB3's Monitor, like a training env, and can't be "
+                f"copied (wrappers {[type(w).__name__ for w in unwrapped_chain(env)[:-1]]}"
+                f"{'' if getattr(env, 'spec', None) is not None else ', no spec'}): evaluating would step it and "
+                "leave its episode changed under the learner (SB3's Monitor then fails with 'Tried to step environment "
+                "that needs reset'). Pass an evaluation env of its own (e.g. gym.make(env_id) with the same "
+                "wrappers, or a list of such envs), or an env whose wrappers leave observations unchanged (it is "
+                "then evaluated on copies)"
+            )
+        return [env]
+    n_envs = DEFAULT_LOCKSTEP_ENVS if n_envs is None else max(int(n_envs), 1)
     copies = _EVAL_COPIES.setdefault(env, [])
-    while len(copies) < n_envs - 1:
+    while len(copies) < n_envs:
         # The wrappers are all transparent (checked above), so the registered env alone behaves the same.
         copies.append(make_registered_env(env.spec))
-    return [env, *copies[: n_envs - 1]]
+    return copies[:n_envs]
 
 
 def evaluate_coverage(
@@ -138,9 +152,13 @@ def evaluate_coverage(
     - point-mass fast path (default when ``env`` is an unmodified point mass): all goals x rollouts advance
       together through the env's own vectorised dynamics, one ``predict`` call per time step;
     - lockstep: ``len(envs)`` goals at a time, one batched ``predict`` per step. ``env`` may be a sequence of
-      identical envs; a single env whose wrappers don't touch observations is joined by copies re-made from
-      its spec (``n_envs``, default 16, cached);
-    - one goal at a time on the single env given (``n_envs=1``, or an env that can't be copied).
+      identical envs (stepped: they are the caller's evaluation envs); a single env whose wrappers don't touch
+      observations is evaluated on copies re-made from its spec (``n_envs``, default 16, cached);
+    - one goal at a time on the single env given, if it can't be copied (a flattening wrapper, no spec).
+
+    A single env given is never changed when it can be copied (e.g. ``vec_env.envs[0].env``, the Monitor-wrapped
+    env under a curriculum wrapper): it may be a training env in the middle of an episode. One that can't be
+    copied is stepped, and refused if it is wrapped in SB3's ``Monitor`` (a training env).
 
     :param model_or_policy: SB3 model, or callable mapping a batch of observations to a batch of actions
     :param env: the evaluation env, or a sequence of identical envs to run in lockstep
@@ -152,12 +170,12 @@ def evaluate_coverage(
         depend on the evaluation order; ``None`` leaves the env's RNG alone
     :param max_steps: horizon; ``None`` for the env's time limit (the episode also ends when the env says so)
     :param batched: force (``True``) or forbid (``False``) the point-mass fast path; ``None`` = auto
-    :param n_envs: lockstep envs for a single ``env`` outside the fast path; ``None`` = 16 if it can be copied
+    :param n_envs: lockstep copies of a single ``env`` outside the fast path; ``None`` = 16 if it can be copied
     :param require_feasible: raise if no goal is feasible (``adapter.is_feasible``): coverage is measured on
         feasible goals, and a grid without one would report a meaningless 0.0. ``False`` for other success
         estimates, e.g. labelling a curriculum's goals, which may all lie outside the feasible set
     :raises ValueError: goals of the wrong shape or not finite; empty goals or no feasible goal when
-        ``require_feasible``
+        ``require_feasible``; a single env that can't be copied and is wrapped in SB3's ``Monitor``
     """
     envs = list(env) if isinstance(env, Sequence) else [env]
     single = not isinstance(env, Sequence)
