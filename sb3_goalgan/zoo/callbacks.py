@@ -15,9 +15,9 @@ Both take what rl-zoo3 cannot pass them from the run itself (see :mod:`sb3_goalg
 ``goal_space/`` and the curriculum state beside every saved model (``<model>_curriculum.pt``, see
 :func:`curriculum_path`). Coverage and the pictures also go to the run's logger (tensorboard with ``-tb``).
 
-The other classes here replace rl-zoo3's own callbacks in launcher runs (:func:`sb3_goalgan.zoo.launcher.register`):
-checkpoints and best models that save the curriculum beside them (the Optuna trial evaluation that reports
-coverage is :class:`sb3_goalgan.zoo.trial.CoverageTrialEvalCallback`). This module does not import rl-zoo3.
+:class:`CurriculumSaveCallback` saves the curriculum beside rl-zoo3's checkpoints and best models in launcher runs
+(:class:`~sb3_goalgan.zoo.manager.GoalExperimentManager` adds it; the Optuna trial evaluation that reports coverage is
+:class:`sb3_goalgan.zoo.trial.CoverageTrialEvalCallback`). This module does not import rl-zoo3.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from sb3_goalgan.goalgan.callback import GoalGANCallback as _GoalGANCallback
 from sb3_goalgan.goals.coverage import CoverageEvalCallback as _CoverageEvalCallback
@@ -42,6 +42,10 @@ GOAL_SPACE_DIR = "goal_space"
 CURRICULUM_SUFFIX = "_curriculum.pt"
 # What the pictures are logged to: only the formats that take images (tensorboard), never stdout / csv / json.
 _IMAGE_EXCLUDE = ("stdout", "log", "json", "csv")
+
+
+class CurriculumStateError(ValueError):
+    """A ``<model>_curriculum.pt`` that cannot be read (damaged, or not a curriculum state); names the file."""
 
 
 def curriculum_path(model_path: str) -> str:
@@ -171,7 +175,12 @@ class GoalGANCallback(_GoalGANCallback):
                 raise FileNotFoundError(message)
             warnings.warn(message, stacklevel=2)
             return None
-        self.load(path)
+        try:
+            self.load(path)
+        except Exception as exc:  # noqa: BLE001  (torch's reader raises many kinds; each is reported with the file)
+            raise CurriculumStateError(
+                f"{path}: cannot read the curriculum state saved beside {model_path} ({type(exc).__name__}: {exc})"
+            ) from exc
         return path
 
     def _init_callback(self) -> None:
@@ -301,30 +310,37 @@ class CoverageEvalCallback(_CoverageEvalCallback):
         return result
 
 
-class CurriculumCheckpointCallback(CheckpointCallback):
-    """rl-zoo3's ``--save-freq`` checkpoints, each with the run's curriculum beside it
-    (``rl_model_<steps>_steps_curriculum.pt``), so that ``-i`` / ``enjoy --load-checkpoint`` find it."""
+class CurriculumSaveCallback(BaseCallback):
+    """Saves the run's curriculum beside each model rl-zoo3's own callbacks save during training: every
+    ``--save-freq`` checkpoint (``rl_model_<steps>_steps_curriculum.pt``) and every new ``best_model.zip`` of
+    ``--eval-freq``, so that ``-i`` and ``enjoy --load-checkpoint`` find it.
+
+    Runs after those callbacks in the same callback list (the launcher's experiment manager appends it), so it sees
+    the checkpoint and the new best of the same step; it saves nothing of its own otherwise.
+
+    :param curriculum: the run's curriculum
+    :param checkpoint: rl-zoo3's checkpoint callback (None without ``--save-freq``)
+    :param evaluation: rl-zoo3's evaluation callback (None without ``--eval-freq``)
+    """
+
+    def __init__(self, curriculum: GoalGANCallback, checkpoint: CheckpointCallback | None = None,
+                 evaluation: EvalCallback | None = None) -> None:
+        super().__init__()
+        self.curriculum = curriculum
+        self.checkpoint = checkpoint
+        self.evaluation = evaluation
+        self._best = -np.inf
 
     def _on_step(self) -> bool:
-        result = super()._on_step()
-        if self.n_calls % self.save_freq == 0 and isinstance(context.curriculum, GoalGANCallback):
-            path = context.curriculum.save_beside(self._checkpoint_path(extension="zip"))
-            if self.verbose >= 2:
+        checkpoint = self.checkpoint
+        if checkpoint is not None and checkpoint.n_calls % checkpoint.save_freq == 0:
+            model_path = os.path.join(checkpoint.save_path, f"{checkpoint.name_prefix}_{self.num_timesteps}_steps.zip")
+            path = self.curriculum.save_beside(model_path)
+            if checkpoint.verbose >= 2:
                 print(f"Saving curriculum to {path}")
-        return result
-
-
-class CurriculumEvalCallback(EvalCallback):
-    """rl-zoo3's ``--eval-freq`` evaluation, whose best model (``best_model.zip``) gets the curriculum beside it."""
-
-    def _on_step(self) -> bool:
-        best = self.best_mean_reward
-        result = super()._on_step()
-        if (
-            self.best_mean_reward > best
-            and self.best_model_save_path is not None
-            and isinstance(context.curriculum, GoalGANCallback)
-        ):
-            context.curriculum.save_beside(os.path.join(self.best_model_save_path, "best_model.zip"))
-        return result
-
+        evaluation = self.evaluation
+        if evaluation is not None and evaluation.best_mean_reward > self._best:
+            self._best = evaluation.best_mean_reward
+            if evaluation.best_model_save_path is not None:
+                self.curriculum.save_beside(os.path.join(evaluation.best_model_save_path, "best_model.zip"))
+        return True

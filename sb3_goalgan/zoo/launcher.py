@@ -26,31 +26,29 @@ Curriculum runs (a ``GoalGANCallback`` in the YAML) save the curriculum beside e
 (``<model>_curriculum.pt``: at the end, at ``--save-freq`` checkpoints and with ``best_model.zip``); ``-i MODEL.zip``
 continues it (and the step counts), ``enjoy`` reports its state. Their ``-optimize`` objective is coverage.
 
-What :func:`register` adds to rl-zoo3 (in-process, idempotent):
+What :func:`register` adds to rl-zoo3 (in-process, idempotent), through its own extension points:
 
-- ``ALGOS["goalgail"] = GoalGAIL`` and its Optuna sampler / converter in ``rl_zoo3.hyperparams_opt``;
-- the Gymnasium-Robotics and ``sb3_goalgan/PointMass*`` env ids;
-- ``DemoHerReplayBuffer`` as a name usable in the YAML's ``replay_buffer_class`` string (rl-zoo3 ``eval``s it);
-- a hook on ``ExperimentManager`` that records the run for :mod:`sb3_goalgan.zoo.callbacks`, gives the eval env
-  the YAML's ``env_kwargs`` (rl-zoo3 2.9.2 only does so when ``--env-kwargs`` is also given on the command line),
-  records missing demonstrations, checks ``DemoHerReplayBuffer``'s ``replay_buffer_kwargs`` keys, saves and
-  restores the curriculum, continues ``-i`` runs' step counts, and writes ``$SB3_GOALGAN_RUN_INFO`` (JSON: the run
-  folder) when that variable is set (the benchmark suite uses it to find each job's folder);
-- Gymnasium-Robotics mazes report ``is_success`` inside the Monitor
-  (:class:`~sb3_goalgan.zoo.wrappers.SuccessInfoWrapper` under it), so that ``monitor.csv`` has the column
-  ``plot_train -y success`` reads, as for Fetch.
+- ``ALGOS["goalgail"] = GoalGAIL`` (and ``goalgail_td3`` / ``_sac`` / ``_tqc``) and their Optuna samplers /
+  converters in ``rl_zoo3.hyperparams_opt``; the Gymnasium-Robotics and ``sb3_goalgan/PointMass*`` env ids;
+- the experiment manager :class:`~sb3_goalgan.zoo.manager.GoalExperimentManager`, an ``ExperimentManager`` subclass
+  (the run recorded for the YAML's callbacks, checked YAML keys, demonstrations recorded on demand, the curriculum
+  saved and continued, ``-i`` step counts, ``$SB3_GOALGAN_RUN_INFO``).
+
+The few changes that cannot be extensions (the manager class ``train()`` builds, the Optuna trial evaluation,
+``enjoy``'s loader, ``plt.show`` of the plot scripts, ``is_success`` under the mazes' Monitor) are all in
+:mod:`sb3_goalgan.zoo.patches`, each with its reason.
 
 Importing ``rl_zoo3`` patches Gymnasium's ``TimeLimit`` globally: that is why only this subpackage imports it.
 """
 
 from __future__ import annotations
 
+import argparse
 import ast
 import contextlib
 import copy
 import difflib
 import functools
-import inspect
 import io
 import os
 import re
@@ -60,19 +58,16 @@ from typing import Any
 
 import yaml
 
-from sb3_goalgan.common.io import atomic_write_json
-from sb3_goalgan.zoo import context
-
 #: Algorithms this project adds to rl-zoo3's ``ALGOS``.
 #: ``goalgail`` is GoalGAIL (DDPG); the others are the same parts on TD3, SAC and sb3-contrib's TQC.
 PROJECT_ALGOS = ("goalgail", "goalgail_td3", "goalgail_sac", "goalgail_tqc")
 #: Environment variable naming a JSON file the launcher writes the run folder to.
 RUN_INFO_ENV = "SB3_GOALGAN_RUN_INFO"
+#: Scripted-expert episodes recorded when a goalGAIL config's demonstrations are missing (``--demo-episodes``).
 DEFAULT_DEMO_EPISODES = 20
 _GOALGAN_CALLBACK_SUFFIX = "GoalGANCallback"
 
 _registered = False
-_demo_episodes = DEFAULT_DEMO_EPISODES
 # Gymnasium-Robotics prints this notice (about AdroitHand envs this project never uses) on every import.
 _ROBOTICS_NOTICE = "AdroitHand"
 
@@ -90,20 +85,30 @@ def import_robotics_quietly() -> Any:
     return gymnasium_robotics
 
 
-def register() -> None:
-    """Make rl-zoo3 know goalGAIL and this project's envs (idempotent)."""
+def register(demo_episodes: int = DEFAULT_DEMO_EPISODES) -> None:
+    """Make rl-zoo3 know goalGAIL and this project's envs, and run its ``train()`` with this project's experiment
+    manager (idempotent; ``demo_episodes`` is updated on every call).
+
+    Through rl-zoo3's registries: ``ALGOS`` and the Optuna samplers / converters of ``rl_zoo3.hyperparams_opt``.
+    The rest is :mod:`sb3_goalgan.zoo.patches` (every patch listed there, with its reason).
+
+    :param demo_episodes: scripted-expert episodes recorded when a goalGAIL config's demonstrations are missing
+    """
     global _registered
+    from sb3_goalgan.zoo import patches
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    patches.use_experiment_manager(functools.partial(GoalExperimentManager, demo_episodes=demo_episodes))
     if _registered:
         return
     import gymnasium as gym
 
     gymnasium_robotics = import_robotics_quietly()
-    from rl_zoo3 import exp_manager, hyperparams_opt
-    from rl_zoo3 import utils as zoo_utils
+    from rl_zoo3 import hyperparams_opt
     from rl_zoo3.utils import ALGOS as ZOO_ALGOS
 
     import sb3_goalgan.envs  # noqa: F401  (registers sb3_goalgan/PointMass*-v0)
-    from sb3_goalgan.goalgail import ALGOS, DemoHerReplayBuffer
+    from sb3_goalgan.goalgail import ALGOS
     from sb3_goalgan.zoo.hyperparams import convert_goalgail_params, sample_goalgail_params
     from sb3_goalgan.zoo.trial import CoverageTrialEvalCallback
 
@@ -114,214 +119,9 @@ def register() -> None:
         hyperparams_opt.HYPERPARAMS_SAMPLER.setdefault(
             name, functools.partial(sample_goalgail_params, learner=learner))
         hyperparams_opt.HYPERPARAMS_CONVERTER.setdefault(name, convert_goalgail_params)
-    exp_manager.DemoHerReplayBuffer = DemoHerReplayBuffer  # for `replay_buffer_class: DemoHerReplayBuffer`
-    exp_manager.TrialEvalCallback = CoverageTrialEvalCallback  # -optimize: coverage for curriculum configs
-    for module in (exp_manager, zoo_utils):  # training envs, eval envs and enjoy's test env
-        module.make_vec_env = _success_make_vec_env(module.make_vec_env)
-    _install_hooks(exp_manager.ExperimentManager)
+    patches.use_trial_evaluation(CoverageTrialEvalCallback)  # -optimize: coverage for curriculum configs
+    patches.add_success_info_to_mazes()  # training envs, eval envs and enjoy's test env
     _registered = True
-
-
-def _is_maze(env_id: str) -> bool:
-    import gymnasium as gym
-
-    spec = gym.registry.get(env_id)
-    entry = "" if spec is None else str(spec.entry_point)
-    return "maze" in entry.lower()
-
-
-class _SuccessEnvFactory:
-    """``gym.make(env_id, **kwargs)`` (with SB3's ``render_mode`` default) under :class:`SuccessInfoWrapper`;
-    a class rather than a closure so that ``--vec-env subproc`` can pickle it."""
-
-    def __init__(self, env_id: str) -> None:
-        self.env_id = env_id
-
-    def __call__(self, **env_kwargs: Any) -> Any:
-        import gymnasium as gym
-
-        from sb3_goalgan.zoo.wrappers import SuccessInfoWrapper
-
-        try:
-            env = gym.make(self.env_id, **{"render_mode": "rgb_array", **env_kwargs})
-        except TypeError:
-            env = gym.make(self.env_id, **env_kwargs)
-        return SuccessInfoWrapper(env)
-
-
-def _success_make_vec_env(make_vec_env: Callable[..., Any]) -> Callable[..., Any]:
-    """SB3's ``make_vec_env`` that puts :class:`SuccessInfoWrapper` under the Monitor of maze envs."""
-    if getattr(make_vec_env, "_sb3_goalgan", False):
-        return make_vec_env
-
-    @functools.wraps(make_vec_env)
-    def wrapped(env_id: Any, *args: Any, **kwargs: Any) -> Any:
-        if isinstance(env_id, str) and _is_maze(env_id):
-            env_id = _SuccessEnvFactory(env_id)
-        return make_vec_env(env_id, *args, **kwargs)
-
-    wrapped._sb3_goalgan = True  # type: ignore[attr-defined]
-    return wrapped
-
-
-def _install_hooks(manager_cls: type) -> None:  # noqa: C901
-    if getattr(manager_cls, "_sb3_goalgan_hooked", False):
-        return
-    setup_experiment = manager_cls.setup_experiment
-    preprocess = manager_cls._preprocess_hyperparams
-    action_noise = manager_cls._preprocess_action_noise
-    create_callbacks = manager_cls.create_callbacks
-    load_pretrained = manager_cls._load_pretrained_agent
-    learn = manager_cls.learn
-    save_trained_model = manager_cls.save_trained_model
-
-    def hooked_setup_experiment(self: Any) -> Any:
-        context.set_experiment(self)
-        _write_run_info(self)
-        result = setup_experiment(self)
-        if self.continue_training and _curriculum() is not None:
-            path = _curriculum().load_beside(self.trained_agent)
-            if path is not None:
-                print(f"Continuing the curriculum saved in {path}")
-        return result
-
-    def hooked_preprocess(self: Any, hyperparams: dict[str, Any]) -> Any:
-        _prepare_demonstrations(self, hyperparams)
-        result = preprocess(self, hyperparams)
-        _check_buffer_kwargs(self, result[0])
-        if self._eval_env_kwargs_args is None:
-            self.eval_env_kwargs = self.env_kwargs
-        return result
-
-    def hooked_action_noise(self: Any, hyperparams: dict[str, Any], saved: dict[str, Any], env: Any) -> Any:
-        if "noise_type" in hyperparams and hyperparams["noise_type"] is None:
-            # An Optuna trial that chose no noise (--trial-id): no action noise, whatever the YAML says.
-            hyperparams.pop("noise_type")
-            hyperparams.pop("noise_std", None)
-            hyperparams.pop("action_noise", None)
-        return action_noise(self, hyperparams, saved, env)
-
-    def hooked_create_callbacks(self: Any) -> None:
-        from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-
-        from sb3_goalgan.zoo.callbacks import CurriculumCheckpointCallback, CurriculumEvalCallback
-
-        create_callbacks(self)
-        for callback in self.callbacks:
-            if type(callback) is CheckpointCallback:
-                callback.__class__ = CurriculumCheckpointCallback
-            elif type(callback) is EvalCallback:
-                callback.__class__ = CurriculumEvalCallback
-
-    def hooked_load_pretrained(self: Any, hyperparams: dict[str, Any], env: Any) -> Any:
-        hyperparams = dict(hyperparams)
-        if self.algo in PROJECT_ALGOS and isinstance(hyperparams.get("replay_buffer_kwargs"), dict):
-            # GoalGAIL keeps the demonstrations out of replay_buffer_kwargs (they are saved with the model):
-            # SB3's load would set them back there and the buffer would get them twice.
-            from sb3_goalgan.goalgail.buffers import as_demonstrations
-
-            buffer_kwargs = dict(hyperparams["replay_buffer_kwargs"])
-            demos = buffer_kwargs.pop("demonstrations", None)
-            hyperparams["replay_buffer_kwargs"] = buffer_kwargs
-            if demos is not None:
-                hyperparams["demonstrations"] = as_demonstrations(demos)
-        model = load_pretrained(self, hyperparams, env)
-        buffer = getattr(model, "replay_buffer", None)
-        if buffer is not None and buffer.size() == 0 and hasattr(model, "learning_starts"):
-            # The step count goes on (see learn): warm up the empty replay buffer again before updates.
-            model.learning_starts = model.num_timesteps + int(model.learning_starts)
-        return model
-
-    def hooked_learn(self: Any, model: Any) -> None:
-        if not self.continue_training:
-            return learn(self, model)
-        # rl-zoo3 restarts num_timesteps at 0 on -i: continue the counts (and the curriculum's clock) instead.
-        model.learn = functools.partial(model.learn, reset_num_timesteps=False)
-        try:
-            return learn(self, model)
-        finally:
-            del model.learn
-
-    def hooked_save_trained_model(self: Any, model: Any) -> None:
-        save_trained_model(self, model)
-        if _curriculum() is not None:
-            path = _curriculum().save_beside(f"{self.save_path}/{self.env_name}.zip")
-            print(f"Saving curriculum to {path}")
-
-    manager_cls.setup_experiment = hooked_setup_experiment
-    manager_cls._preprocess_hyperparams = hooked_preprocess
-    manager_cls._preprocess_action_noise = hooked_action_noise
-    manager_cls.create_callbacks = hooked_create_callbacks
-    manager_cls._load_pretrained_agent = hooked_load_pretrained
-    manager_cls.learn = hooked_learn
-    manager_cls.save_trained_model = hooked_save_trained_model
-    manager_cls._sb3_goalgan_hooked = True
-
-
-def _curriculum() -> Any:
-    """The run's zoo ``GoalGANCallback`` (None for runs without a curriculum)."""
-    from sb3_goalgan.zoo.callbacks import GoalGANCallback
-
-    return context.curriculum if isinstance(context.curriculum, GoalGANCallback) else None
-
-
-def _check_buffer_kwargs(manager: Any, hyperparams: dict[str, Any]) -> None:
-    """Name an unknown ``replay_buffer_kwargs`` key of a ``DemoHerReplayBuffer`` (a typo such as ``demonstration``
-    would otherwise surface as GoalGAIL's "needs demonstrations")."""
-    from sb3_goalgan.goalgail import DemoHerReplayBuffer
-
-    buffer_class = hyperparams.get("replay_buffer_class")
-    kwargs = hyperparams.get("replay_buffer_kwargs")
-    if not (isinstance(buffer_class, type) and issubclass(buffer_class, DemoHerReplayBuffer)) or not kwargs:
-        return
-    known: set[str] = set()
-    for cls in buffer_class.__mro__:
-        init = cls.__dict__.get("__init__")
-        if init is not None:
-            known |= set(inspect.signature(init).parameters)
-    known -= {"self", "args", "kwargs", "buffer_size", "observation_space", "action_space", "env", "device", "n_envs"}
-    unknown = sorted(set(kwargs) - known)
-    if unknown:
-        hints = {key: difflib.get_close_matches(key, sorted(known), n=1) for key in unknown}
-        said = ", ".join(f"{key!r}" + (f" (did you mean {hints[key][0]!r}?)" if hints[key] else "") for key in unknown)
-        raise SystemExit(
-            f"replay_buffer_kwargs of the {manager.env_name.gym_id} entry: unknown key {said} for "
-            f"{buffer_class.__name__}; its keys are {sorted(known)}"
-        )
-
-
-def _write_run_info(manager: Any) -> None:
-    path = os.environ.get(RUN_INFO_ENV)
-    if not path:
-        return
-    info = {
-        "save_path": os.path.abspath(manager.save_path),
-        "algo": manager.algo,
-        "env": manager.env_name.gym_id,
-        "seed": manager.seed,
-        "log_folder": os.path.abspath(manager.log_folder),
-    }
-    atomic_write_json(path, info)  # read by the suite runner, which may be killed and rerun at any moment
-
-
-def _prepare_demonstrations(manager: Any, hyperparams: dict[str, Any]) -> None:
-    """Record the config's demonstrations if its ``.npz`` path is missing (goalGAIL modes that use demos)."""
-    if manager.algo not in PROJECT_ALGOS or hyperparams.get("mode", "goalgail") == "her":
-        return
-    kwargs = hyperparams.get("replay_buffer_kwargs")
-    if isinstance(kwargs, str):
-        return  # a Python expression rl-zoo3 evaluates later: not ours to interpret
-    path = (kwargs or {}).get("demonstrations") or hyperparams.get("demonstrations")
-    if not isinstance(path, (str, os.PathLike)) or os.path.exists(path):
-        return
-    from sb3_goalgan.demos import record_demonstrations
-
-    env_id = manager.env_name.gym_id
-    env_kwargs = dict(hyperparams.get("env_kwargs") or manager.env_kwargs or {})
-    print(f"Recording {_demo_episodes} scripted-expert demonstrations of {env_id} to {path} (missing)")
-    demos = record_demonstrations(env_id, _demo_episodes, seed=0, **env_kwargs)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    demos.save(path)
 
 
 # -- argument handling -------------------------------------------------------------------------------------------
@@ -453,27 +253,67 @@ def _help_requested(argv: Sequence[str]) -> bool:
     return any(arg in ("-h", "--help") for arg in argv)
 
 
-TRAIN_FLAGS = """
-sb3-goalgan train options (besides rl-zoo3's above):
-  --goal-method M       run the config's GoalGANCallback with method M (goalgan, fit_all, uniform,
-                        uniform_feasible, uniform_l2, oracle); recorded in config.yml as a -params override
-  --demo-episodes N     episodes recorded when the config's demonstrations .npz is missing (default 20)
-  -i MODEL.zip          (rl-zoo3's) also continues the curriculum saved beside the model and the step counts
-"""
-ENJOY_FLAGS = """
-sb3-goalgan enjoy options (besides rl-zoo3's above):
-  --coverage            also report Goal GAN coverage on the coverage grid (default for curriculum runs)
-  --no-coverage         do not
-  --coverage-rollouts K rollouts per goal of that coverage (default 1)
-"""
-PLOTS_FLAGS = """
-sb3-goalgan plots [all_plots|plot_train|plot_from_file] [rl-zoo3 arguments] [--png-dir DIR]
-  every figure is also written as DIR/<command>_<figure name>.png (default: beside -o, else the -f / -i folder);
-  env ids with '/' are accepted as given (sb3_goalgan/PointMass2D-v0 = sb3_goalgan-PointMass2D-v0)
-"""
+def _positive_int(value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {number}")
+    return number
 
 
-def _run_zoo(prog: str, args: Sequence[str], function: Callable[[], Any], flags: str) -> Any:
+def train_parser() -> argparse.ArgumentParser:
+    """The launcher's own ``train`` flags (removed before rl-zoo3 parses the rest); choices from the registries."""
+    from sb3_goalgan.goalgan.samplers import registered_methods
+
+    methods = registered_methods()
+    parser = argparse.ArgumentParser(prog="sb3-goalgan train", add_help=False, allow_abbrev=False,
+                                     description="sb3-goalgan train options (besides rl-zoo3's above)")
+    parser.add_argument("--goal-method", choices=methods, metavar="M",
+                        help=f"run the config's GoalGANCallback with method M (one of {', '.join(methods)}); "
+                             "recorded in config.yml as a -params override")
+    parser.add_argument("--demo-episodes", type=_positive_int, default=DEFAULT_DEMO_EPISODES, metavar="N",
+                        help="episodes recorded when the config's demonstrations .npz is missing "
+                             f"(default {DEFAULT_DEMO_EPISODES})")
+    parser.epilog = ("-i MODEL.zip (rl-zoo3's) also continues the curriculum saved beside the model and the step "
+                     "counts, logging to a new tensorboard folder")
+    return parser
+
+
+def enjoy_parser() -> argparse.ArgumentParser:
+    """The launcher's own ``enjoy`` flags (removed before rl-zoo3 parses the rest)."""
+    parser = argparse.ArgumentParser(prog="sb3-goalgan enjoy", add_help=False, allow_abbrev=False,
+                                     description="sb3-goalgan enjoy options (besides rl-zoo3's above)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--coverage", action="store_true", default=None,
+                       help="also report Goal GAN coverage on the coverage grid (default for curriculum runs)")
+    group.add_argument("--no-coverage", dest="coverage", action="store_false", help="do not")
+    parser.add_argument("--coverage-rollouts", type=_positive_int, default=1, metavar="K",
+                        help="rollouts per goal of that coverage (default 1)")
+    return parser
+
+
+def plots_parser() -> argparse.ArgumentParser:
+    """The launcher's own ``plots`` flags."""
+    parser = argparse.ArgumentParser(prog=f"sb3-goalgan plots [{'|'.join(PLOT_COMMANDS)}] [rl-zoo3 arguments]",
+                                     add_help=False, allow_abbrev=False,
+                                     description="env ids with '/' are accepted as given "
+                                                 "(sb3_goalgan/PointMass2D-v0 = sb3_goalgan-PointMass2D-v0)")
+    parser.add_argument("--png-dir", metavar="DIR",
+                        help="every figure is also written as DIR/<command>_<figure name>.png (default: beside -o, "
+                             "else the -f / -i folder)")
+    return parser
+
+
+def _parse_own(parser: argparse.ArgumentParser, args: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    """Parse the launcher's own flags out of ``args`` (argparse errors for bad values); the rest is rl-zoo3's."""
+    helps = [a for a in args if a in ("-h", "--help")]
+    own, rest = parser.parse_known_args([a for a in args if a not in helps])  # add_help=False: -h is rl-zoo3's
+    return own, rest + helps
+
+
+def _run_zoo(prog: str, args: Sequence[str], function: Callable[[], Any], parser: argparse.ArgumentParser) -> Any:
     """Run an rl-zoo3 entry point with ``args``; with ``-h``, add this launcher's own flags to its help."""
     with _argv(prog, args):
         if not _help_requested(args):
@@ -481,30 +321,28 @@ def _run_zoo(prog: str, args: Sequence[str], function: Callable[[], Any], flags:
         try:
             function()
         finally:
-            print(flags)
+            print()
+            print(parser.format_help())
 
 
 # -- commands ----------------------------------------------------------------------------------------------------
 def train(argv: Sequence[str] | None = None) -> None:
     """``rl_zoo3.train.train()`` with this project registered (``argv``: rl-zoo3's train arguments)."""
-    global _demo_episodes
-    args = list(sys.argv[1:] if argv is None else argv)
-    method = _pop_option(args, "--goal-method")
-    episodes = _pop_option(args, "--demo-episodes")
-    _demo_episodes = DEFAULT_DEMO_EPISODES if episodes is None else int(episodes)
-    if method is not None:
+    parser = train_parser()
+    own, args = _parse_own(parser, list(sys.argv[1:] if argv is None else argv))
+    if own.goal_method is not None:
         conf = _read_option(args, "-conf", "--conf-file")
         env_id = _read_option(args, "--env")
         if conf is None or env_id is None:
-            raise SystemExit("--goal-method needs -conf FILE.yml and --env ENV_ID")
-        item = goal_method_override(conf, env_id, method)
+            parser.error("--goal-method needs -conf FILE.yml and --env ENV_ID")
+        item = goal_method_override(conf, env_id, own.goal_method)
         _check_literal(item)
         _add_hyperparam(args, item)
-    register()
+    register(demo_episodes=own.demo_episodes)
     from rl_zoo3.train import train as zoo_train
 
     _quote_bare_words(args)
-    _run_zoo("sb3-goalgan train", args, zoo_train, TRAIN_FLAGS)
+    _run_zoo("sb3-goalgan train", args, zoo_train, parser)
 
 
 class _EnjoyLoader:
@@ -594,14 +432,28 @@ def report_coverage(
           f"{result.env_steps} env steps)")
     state_path = curriculum_path(model_path)
     if os.path.exists(state_path):
-        import torch as th
-
-        state = th.load(state_path, weights_only=False)
+        state = _read_curriculum_state(state_path, entries.get(_GOALGAN_CALLBACK_SUFFIX, {}))
         buffer = state.get("buffer") or {}
         n_buffer = len(buffer.get("goals", [])) if isinstance(buffer, dict) else 0
         print(f"Curriculum ({state_path}): {state['method']}, iteration {state['iteration']}, "
               f"{state['curriculum_env_steps']} labelling env steps, goal buffer {n_buffer} goals")
     return float(result.coverage)
+
+
+def _read_curriculum_state(path: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The state saved in a ``<model>_curriculum.pt``, read by the curriculum's own ``load`` (no pickled code runs).
+
+    :param path: the file
+    :param kwargs: the run's ``GoalGANCallback`` kwargs (its ``config.yml``)
+    """
+    from sb3_goalgan.goalgan import GoalGANCallback as CurriculumCallback
+
+    curriculum = CurriculumCallback(**{key: value for key, value in kwargs.items() if key != "plot_dir"})
+    try:
+        curriculum.load(path)
+    except Exception as exc:  # noqa: BLE001  (torch's reader raises many kinds; each is reported with the file)
+        raise SystemExit(f"{path}: cannot read the curriculum state ({type(exc).__name__}: {exc})") from exc
+    return dict(curriculum._pending_state or {})
 
 
 def _is_curriculum_run(model_path: str, env_id: str) -> bool:
@@ -617,38 +469,29 @@ def _is_curriculum_run(model_path: str, env_id: str) -> bool:
 def enjoy(argv: Sequence[str] | None = None) -> None:
     """``rl_zoo3.enjoy.enjoy()`` with this project registered; then Goal GAN coverage of the loaded model
     (``--coverage``; automatic for curriculum runs, ``--no-coverage`` to skip)."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    want = None
-    if "--coverage" in args:
-        args.remove("--coverage")
-        want = True
-    if "--no-coverage" in args:
-        args.remove("--no-coverage")
-        want = False
-    rollouts = _pop_option(args, "--coverage-rollouts")
+    parser = enjoy_parser()
+    own, args = _parse_own(parser, list(sys.argv[1:] if argv is None else argv))
     register()
     from rl_zoo3.enjoy import enjoy as zoo_enjoy
     from rl_zoo3.utils import ALGOS
 
+    from sb3_goalgan.zoo import patches
+
     algo = _read_option(args, "--algo") or "ppo"
     env_id = _read_option(args, "--env") or "CartPole-v1"
-    saved = dict(ALGOS)
-    loader = _EnjoyLoader(ALGOS[algo], small_buffer=algo in PROJECT_ALGOS) if algo in ALGOS else None
-    if loader is not None:
-        ALGOS[algo] = loader  # type: ignore[assignment]
-    try:
-        _run_zoo("sb3-goalgan enjoy", args, zoo_enjoy, ENJOY_FLAGS)
-    finally:
-        ALGOS.clear()
-        ALGOS.update(saved)
-    if loader is None or loader.model is None or loader.path is None:
-        return
-    if want is None:
-        want = _is_curriculum_run(loader.path, env_id)
+    if algo not in ALGOS:
+        return _run_zoo("sb3-goalgan enjoy", args, zoo_enjoy, parser)  # rl-zoo3 reports the unknown --algo
+    loader = _EnjoyLoader(ALGOS[algo], small_buffer=algo in PROJECT_ALGOS)
+    with patches.enjoy_loader(ALGOS, algo, loader):
+        _run_zoo("sb3-goalgan enjoy", args, zoo_enjoy, parser)
+    if loader.model is None or loader.path is None:
+        return None
+    want = own.coverage if own.coverage is not None else _is_curriculum_run(loader.path, env_id)
     if want:
         seed = _read_option(args, "--seed")
-        report_coverage(loader.model, loader.path, env_id, n_rollouts=int(rollouts or 1),
+        report_coverage(loader.model, loader.path, env_id, n_rollouts=own.coverage_rollouts,
                         deterministic="--stochastic" not in args, seed=int(seed or 0))
+    return None
 
 
 PLOT_COMMANDS = ("all_plots", "plot_train", "plot_from_file")
@@ -701,9 +544,10 @@ def plots(argv: Sequence[str] | None = None) -> list[str]:
 
     ``-e`` env ids with ``/`` are given as folder names (``/`` -> ``-``), which is what the scripts match.
     """
-    args = list(sys.argv[1:] if argv is None else argv)
+    parser = plots_parser()
+    own, args = _parse_own(parser, list(sys.argv[1:] if argv is None else argv))
     command = args.pop(0) if args and args[0] in PLOT_COMMANDS else "all_plots"
-    png_dir = _pop_option(args, "--png-dir")
+    png_dir = own.png_dir
     import matplotlib
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -740,7 +584,6 @@ def plots(argv: Sequence[str] | None = None) -> list[str]:
     png_dir = png_dir or default_dir or "."
     written: list[str] = []
     used: set[str] = set()
-    show = plt.show
 
     def save_figures() -> None:
         os.makedirs(png_dir, exist_ok=True)
@@ -751,17 +594,11 @@ def plots(argv: Sequence[str] | None = None) -> list[str]:
             written.append(path)
             plt.close(figure)
 
-    def show_and_save(*show_args: Any, **show_kwargs: Any) -> None:
-        save_figures()
-        if matplotlib.get_backend().lower() != "agg":
-            show(*show_args, **show_kwargs)
+    from sb3_goalgan.zoo import patches
 
-    plt.show = show_and_save  # type: ignore[assignment]
-    try:
-        _run_zoo(f"sb3-goalgan plots {command}", args, function, PLOTS_FLAGS)
+    with patches.figures_saved_on_show(save_figures):
+        _run_zoo(f"sb3-goalgan plots {command}", args, function, parser)
         save_figures()  # all_plots --no-display never calls show()
-    finally:
-        plt.show = show  # type: ignore[assignment]
     for path in written:
         print(f"Saved {path}")
     return written

@@ -95,8 +95,6 @@ def _params(command: str) -> tuple[list[str], dict]:
 
 @pytest.mark.parametrize(("suite", "env", "method"), JOBS)
 def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, tmp_path, monkeypatch):
-    from rl_zoo3.exp_manager import ExperimentManager
-
     from sb3_goalgan.zoo import launcher
 
     job = runner.Job(suite, env, method, 0)
@@ -111,8 +109,10 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
     monkeypatch.chdir(tmp_path)
     if "buffer_size" not in params and SUITES[suite].algo == "sac":
         params["buffer_size"] = 1000  # memory only: not a setting the comparison below looks at
-    manager = ExperimentManager(argparse.Namespace(), SUITES[suite].algo, env, str(tmp_path / "logs"), eval_freq=-1,
-                                hyperparams=params, config=conf, seed=0, verbose=0)
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    manager = GoalExperimentManager(argparse.Namespace(), SUITES[suite].algo, env, str(tmp_path / "logs"),
+                                    eval_freq=-1, hyperparams=params, config=conf, seed=0, verbose=0)
     model, _ = manager.setup_experiment()
     try:
         learner = kwargs["learner_kwargs"]
@@ -145,7 +145,6 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
 @pytest.mark.parametrize(("suite", "method"), [("expert", "goalgail"), ("expert", "goalgail_nodisc"),
                                                ("expert_tqc", "goalgail_tqc")])
 def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, monkeypatch):
-    from rl_zoo3.exp_manager import ExperimentManager
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_goalgan.demos.record import record_demonstrations
@@ -159,10 +158,11 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, m
                                        params=tuple(f"{k}:{v!r}" for k, v in gg.METHODS[method].items())))
     launcher.register()
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(launcher, "_demo_episodes", 1)
-    manager = ExperimentManager(argparse.Namespace(), algo, job.env, str(tmp_path / "logs"), eval_freq=-1,
-                                hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]), seed=0,
-                                verbose=0)
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    manager = GoalExperimentManager(argparse.Namespace(), algo, job.env, str(tmp_path / "logs"), eval_freq=-1,
+                                    hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]),
+                                    seed=0, verbose=0, demo_episodes=1)
     zoo_model, _ = manager.setup_experiment()
     venv = gg.make_env(entry, 1, seed=0)
     ours = gg.make_model(entry, method, venv, record_demonstrations(job.env, 1, seed=0), seed=0, algo=algo)

@@ -158,12 +158,18 @@ def test_trial_noise_is_kept():
 
 
 def test_maze_monitor_logs_is_success(tmp_path):
+    """As rl-zoo3 builds its envs (training, eval and enjoy's): a ``spec.make`` closure under SB3's Monitor."""
     launcher.register()
-    from rl_zoo3 import exp_manager
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
 
-    env = exp_manager.make_vec_env("PointMaze_UMaze-v3", n_envs=1, seed=0, monitor_dir=str(tmp_path),
-                                   env_kwargs=dict(max_episode_steps=5),
-                                   monitor_kwargs=dict(info_keywords=("is_success",)))
+    spec = gym.spec("PointMaze_UMaze-v3")
+
+    def make_env(**kwargs):
+        return spec.make(**kwargs)
+
+    env = make_vec_env(make_env, n_envs=1, seed=0, monitor_dir=str(tmp_path), env_kwargs=dict(max_episode_steps=5),
+                       monitor_kwargs=dict(info_keywords=("is_success",)))
     env.reset()
     for _ in range(5):
         env.step(np.zeros((1, 2), dtype=np.float32))

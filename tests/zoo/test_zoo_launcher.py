@@ -157,16 +157,14 @@ def test_every_entry_builds_its_model(conf, algo, env, tmp_path, monkeypatch):
     """rl-zoo3 reads the entry, builds wrappers, callbacks, envs and the model (no training)."""
     launcher.register()
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(launcher, "_demo_episodes", 1)
-    from rl_zoo3.exp_manager import ExperimentManager
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
 
     overrides = {"buffer_size": 1000} if algo in ("goalgail", "goalgail_tqc", "sac") else {}
-    manager = ExperimentManager(argparse.Namespace(), algo, env, str(tmp_path / "logs"), eval_freq=-1,
-                                hyperparams=overrides, config=conf, seed=0, verbose=0)
+    manager = GoalExperimentManager(argparse.Namespace(), algo, env, str(tmp_path / "logs"), eval_freq=-1,
+                                    hyperparams=overrides, config=conf, seed=0, verbose=0, demo_episodes=1)
     model, _ = manager.setup_experiment()
     try:
-        assert type(model).__name__.lower() == {"goalgail": "goalgail", "goalgail_tqc": "goalgailtqc", "trpo": "trpo",
-                                                "sac": "sac"}[algo]
+        assert type(model).__name__.lower() == algo.replace("_", "")
         with open(conf) as f:
             entry = yaml.safe_load(f)[env]
         # Mazes: the episode ends on success; the U-maze's calibrated 300 steps, the env's own horizon elsewhere.

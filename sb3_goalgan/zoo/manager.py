@@ -1,0 +1,209 @@
+"""rl-zoo3's ``ExperimentManager`` for this project's runs: overridden methods, no patched ones.
+
+:class:`GoalExperimentManager` is what ``python -m sb3_goalgan.zoo train`` runs (rl-zoo3's own ``train()`` builds
+it, see :mod:`sb3_goalgan.zoo.patches`). On top of rl-zoo3's behaviour it
+
+- records the run for the YAML's callbacks (:mod:`sb3_goalgan.zoo.context`) and writes ``$SB3_GOALGAN_RUN_INFO``;
+- checks every kwargs dict of the YAML entry before anything is built (:mod:`sb3_goalgan.zoo.checks`);
+- resolves ``replay_buffer_class: DemoHerReplayBuffer`` (or a dotted class path) itself;
+- records missing goalGAIL demonstrations (``--demo-episodes``);
+- gives the eval env the YAML's ``env_kwargs`` (rl-zoo3 2.9.2 only does so with ``--env-kwargs`` on the command line);
+- saves the Goal GAN curriculum beside every model it saves (:class:`~sb3_goalgan.zoo.callbacks.CurriculumSaveCallback`)
+  and continues it with ``-i``, together with the step counts, logging to a new tensorboard folder.
+
+Imports ``rl_zoo3`` (which patches Gymnasium's ``TimeLimit``): used by the launcher only.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from typing import Any
+
+from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+from sb3_goalgan.common.io import atomic_write_json
+from sb3_goalgan.zoo import checks, context
+from sb3_goalgan.zoo.launcher import DEFAULT_DEMO_EPISODES, PROJECT_ALGOS, RUN_INFO_ENV
+
+#: Replay buffer classes a YAML may name without a module (rl-zoo3 ``eval``s the string in its own namespace).
+BUFFER_NAMES = ("DemoHerReplayBuffer",)
+
+
+def curriculum() -> Any:
+    """The run's zoo ``GoalGANCallback`` (None for runs without a curriculum)."""
+    from sb3_goalgan.zoo.callbacks import GoalGANCallback
+
+    return context.curriculum if isinstance(context.curriculum, GoalGANCallback) else None
+
+
+class _ContinuedModel:
+    """The model as rl-zoo3's ``learn`` sees it on ``-i``: its ``learn`` goes on from the saved step count.
+
+    rl-zoo3 calls ``model.learn(n_timesteps, ...)``, which restarts ``num_timesteps`` at 0. A proxy (rather than an
+    attribute set on the model) keeps the model itself untouched, so that every save during training pickles
+    nothing of this.
+    """
+
+    def __init__(self, model: Any) -> None:
+        self._model = model
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._model, name)
+
+    def learn(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault("reset_num_timesteps", False)
+        return self._model.learn(*args, **kwargs)
+
+
+class GoalExperimentManager(ExperimentManager):
+    """rl-zoo3's experiment manager with this project's additions (see the module docstring).
+
+    :param args: rl-zoo3's ``ExperimentManager`` arguments
+    :param demo_episodes: scripted-expert episodes recorded when a goalGAIL config's demonstrations are missing
+    :param kwargs: rl-zoo3's ``ExperimentManager`` keyword arguments
+    """
+
+    def __init__(self, *args: Any, demo_episodes: int = DEFAULT_DEMO_EPISODES, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.demo_episodes = demo_episodes
+
+    # -- set-up -----------------------------------------------------------------------------------------------------
+    def setup_experiment(self) -> Any:
+        context.set_experiment(self)
+        _write_run_info(self)
+        result = super().setup_experiment()
+        if self.continue_training and curriculum() is not None:
+            from sb3_goalgan.zoo.callbacks import CurriculumStateError
+
+            try:
+                path = curriculum().load_beside(self.trained_agent)
+            except CurriculumStateError as exc:
+                raise SystemExit(str(exc)) from exc
+            if path is not None:
+                print(f"Continuing the curriculum saved in {path}")
+        return result
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+        source = checks.Source(self.config, self.env_name.gym_id, set(self.custom_hyperparams or {}))
+        checks.check_yaml_classes(hyperparams, source)  # callbacks and wrappers: rl-zoo3 builds them in super()
+        self._prepare_demonstrations(hyperparams)
+        buffer_class = hyperparams.get("replay_buffer_class")
+        if isinstance(buffer_class, str):
+            hyperparams["replay_buffer_class"] = _buffer_class(buffer_class)
+        result = super()._preprocess_hyperparams(hyperparams)
+        from rl_zoo3.utils import ALGOS
+
+        checks.check_learner_kwargs(ALGOS[self.algo], result[0], source)
+        if self._eval_env_kwargs_args is None:
+            self.eval_env_kwargs = self.env_kwargs
+        return result
+
+    def _preprocess_action_noise(self, hyperparams: dict[str, Any], saved_hyperparams: dict[str, Any],
+                                 env: Any) -> dict[str, Any]:
+        if "noise_type" in hyperparams and hyperparams["noise_type"] is None:
+            # An Optuna trial that chose no noise (--trial-id): no action noise, whatever the YAML says.
+            hyperparams.pop("noise_type")
+            hyperparams.pop("noise_std", None)
+            hyperparams.pop("action_noise", None)
+        return super()._preprocess_action_noise(hyperparams, saved_hyperparams, env)
+
+    def create_callbacks(self) -> None:
+        from sb3_goalgan.zoo.callbacks import CurriculumSaveCallback
+
+        super().create_callbacks()
+        if curriculum() is None:
+            return
+        checkpoint = next((c for c in self.callbacks if isinstance(c, CheckpointCallback)), None)
+        evaluation = next((c for c in self.callbacks if isinstance(c, EvalCallback)), None)
+        if checkpoint is not None or evaluation is not None:
+            # After rl-zoo3's own callbacks: it sees each checkpoint and each new best model of the same step.
+            self.callbacks.append(CurriculumSaveCallback(curriculum(), checkpoint, evaluation))
+
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: Any) -> Any:
+        hyperparams = dict(hyperparams)
+        if self.algo in PROJECT_ALGOS and isinstance(hyperparams.get("replay_buffer_kwargs"), dict):
+            # GoalGAIL keeps the demonstrations out of replay_buffer_kwargs (they are saved with the model):
+            # SB3's load would set them back there and the buffer would get them twice.
+            from sb3_goalgan.goalgail.buffers import as_demonstrations
+
+            buffer_kwargs = dict(hyperparams["replay_buffer_kwargs"])
+            demos = buffer_kwargs.pop("demonstrations", None)
+            hyperparams["replay_buffer_kwargs"] = buffer_kwargs
+            if demos is not None:
+                hyperparams["demonstrations"] = as_demonstrations(demos)
+        model = super()._load_pretrained_agent(hyperparams, env)
+        buffer = getattr(model, "replay_buffer", None)
+        if buffer is not None and buffer.size() == 0 and hasattr(model, "learning_starts"):
+            # The step count goes on (see learn): warm up the empty replay buffer again before updates.
+            model.learning_starts = model.num_timesteps + int(model.learning_starts)
+        return model
+
+    # -- training ---------------------------------------------------------------------------------------------------
+    def learn(self, model: Any) -> None:
+        if not self.continue_training:
+            return super().learn(model)
+        # rl-zoo3 restarts num_timesteps at 0 on -i: continue the counts (and the curriculum's clock) instead, into a
+        # tensorboard folder of its own (SB3 would append to the latest one when the counts go on).
+        if self.tensorboard_log is not None:
+            import inspect
+
+            from stable_baselines3.common.utils import configure_logger
+
+            name = inspect.signature(model.learn).parameters["tb_log_name"].default
+            model.set_logger(configure_logger(self.verbose, self.tensorboard_log, name, reset_num_timesteps=True))
+        return super().learn(_ContinuedModel(model))
+
+    def save_trained_model(self, model: Any) -> None:
+        super().save_trained_model(model)
+        if curriculum() is not None:
+            path = curriculum().save_beside(f"{self.save_path}/{self.env_name}.zip")
+            print(f"Saving curriculum to {path}")
+
+    # -- helpers ----------------------------------------------------------------------------------------------------
+    def _prepare_demonstrations(self, hyperparams: dict[str, Any]) -> None:
+        """Record the config's demonstrations if its ``.npz`` path is missing (goalGAIL modes that use demos)."""
+        if self.algo not in PROJECT_ALGOS or hyperparams.get("mode", "goalgail") == "her":
+            return
+        kwargs = hyperparams.get("replay_buffer_kwargs")
+        if isinstance(kwargs, str):
+            return  # a Python expression rl-zoo3 evaluates later: not ours to interpret
+        path = (kwargs or {}).get("demonstrations") or hyperparams.get("demonstrations")
+        if not isinstance(path, (str, os.PathLike)) or os.path.exists(path):
+            return
+        from sb3_goalgan.demos import record_demonstrations
+
+        env_id = self.env_name.gym_id
+        env_kwargs = dict(hyperparams.get("env_kwargs") or self.env_kwargs or {})
+        print(f"Recording {self.demo_episodes} scripted-expert demonstrations of {env_id} to {path} (missing)")
+        demos = record_demonstrations(env_id, self.demo_episodes, seed=0, **env_kwargs)
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        demos.save(path)
+
+
+def _buffer_class(name: str) -> Any:
+    """The class a YAML's ``replay_buffer_class`` string names: one of :data:`BUFFER_NAMES`, a dotted path, or
+    what rl-zoo3's own namespace knows (``HerReplayBuffer``)."""
+    if name in BUFFER_NAMES:
+        from sb3_goalgan import goalgail
+
+        return getattr(goalgail, name)
+    if "." in name and name.replace(".", "").replace("_", "").isalnum():
+        module, _, attr = name.rpartition(".")
+        return getattr(importlib.import_module(module), attr)
+    return name  # rl-zoo3 evaluates it
+
+
+def _write_run_info(manager: Any) -> None:
+    path = os.environ.get(RUN_INFO_ENV)
+    if not path:
+        return
+    info = {
+        "save_path": os.path.abspath(manager.save_path),
+        "algo": manager.algo,
+        "env": manager.env_name.gym_id,
+        "seed": manager.seed,
+        "log_folder": os.path.abspath(manager.log_folder),
+    }
+    atomic_write_json(path, info)  # read by the suite runner, which may be killed and rerun at any moment
