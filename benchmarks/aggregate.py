@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import glob
+import math
 import os
 import re
+import warnings
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
-from sb3_goalgan.common.results import read_rows
+from sb3_goalgan.common.results import METRICS, DamagedResultsError, read_rows, write_rows
 from sb3_goalgan.common.stats import bootstrap_ci
 
 #: ``<suite>__<env>__<method>__s<seed>.csv``: the fields never contain a double underscore.
@@ -71,26 +73,107 @@ class Group:
         return out
 
 
+def _rows_from_summary(info: dict[str, Any], metric: str) -> list[dict[str, Any]] | None:
+    """The rows a job's JSON records itself (goalGAIL jobs keep their whole ``curve``), or None."""
+    curve = info.get("curve")
+    if not isinstance(curve, list) or not all(isinstance(p, list) and len(p) == 2 for p in curve):
+        return None
+    key = {"method": str(info.get("method", "")), "env": str(info.get("env", "")), "seed": str(info.get("seed", ""))}
+    return [{**key, "env_steps": int(steps), metric: float(value)} for steps, value in curve]
+
+
+def _rows_from_checkpoint(csv_path: str) -> list[dict[str, Any]] | None:
+    """The rows saved in the job's newest complete checkpoint (``checkpoints/<job>/`` beside its CSV), or None."""
+    from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint
+
+    folder = os.path.join(os.path.dirname(csv_path), "checkpoints", os.path.basename(csv_path)[: -len(".csv")])
+    if not os.path.isdir(folder):
+        return None
+    try:
+        rows = TrainingCheckpoint(folder).read_meta().get("rows")
+    except CheckpointError:
+        return None
+    return [dict(r) for r in rows] if isinstance(rows, list) and rows else None
+
+
+def _disagreement(rows: list[dict[str, Any]], info: dict[str, Any]) -> str | None:
+    """How the last row contradicts the job's JSON (its ``env_steps``, ``final_<metric>``), or None."""
+    if not rows:
+        return "no rows"
+    last = rows[-1]
+    metric = next((m for m in METRICS if m in last), None)
+    if isinstance(info.get("env_steps"), (int, float)) and last["env_steps"] != int(info["env_steps"]):
+        return f"its last row is at {last['env_steps']} env steps, the JSON says {int(info['env_steps'])}"
+    final = info.get(f"final_{metric}") if metric else None
+    if isinstance(final, (int, float)) and not math.isclose(float(last[metric]), float(final), abs_tol=1e-9):
+        return f"its last {metric} is {last[metric]}, the JSON's final_{metric} is {final}"
+    return None
+
+
+def read_finished_job(csv_path: str, json_path: str) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The summary and rows of a finished job, its JSON the authority: a CSV with a damaged row (cut short, a
+    garbled number) or whose last row contradicts the JSON is reported (file, line) and repaired from the rows the
+    JSON or the job's checkpoint keep, when those agree with the JSON (the CSV is rewritten); otherwise refused.
+
+    :raises DamagedResultsError: the CSV is damaged and nothing to repair it from agrees with the JSON
+    """
+    info = read_json(json_path)
+    problem: str | None = None
+    rows: list[dict[str, Any]] = []
+    try:
+        rows = read_rows(csv_path)
+        problem = _disagreement(rows, info)
+        if problem is not None:
+            problem = f"{csv_path}: {problem}"
+    except DamagedResultsError as exc:
+        problem = str(exc)
+    if problem is None:
+        return info, rows
+    metric = next((m for m in METRICS if f"final_{m}" in info), None)
+    for source, repaired in (("its JSON's curve", _rows_from_summary(info, metric) if metric else None),
+                             ("its checkpoint", _rows_from_checkpoint(csv_path))):
+        if repaired and _disagreement(repaired, info) is None:
+            metric_of_rows = next(m for m in METRICS if m in repaired[-1])
+            write_rows(csv_path, repaired, metric_of_rows)
+            warnings.warn(f"{problem}; repaired from {source} ({len(repaired)} rows, ending as {json_path} says)",
+                          stacklevel=2)
+            return info, repaired
+    raise DamagedResultsError(f"{problem}; nothing agreeing with {json_path} to repair it from (no curve in the "
+                              "JSON, no checkpoint): refused. Restore the CSV (e.g. from git) or rerun the job with "
+                              "the JSON's command after deleting both files")
+
+
 def finished_jobs(folder: str, pattern: str = "*__s*.json") -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
     """(csv path, summary, rows) of every finished job of ``folder`` whose summary JSON matches ``pattern``: a job
-    is finished once its JSON (written when it ends) exists beside its CSV."""
+    is finished once its JSON (written when it ends) exists beside its CSV; read by :func:`read_finished_job`."""
     out = []
     for json_path in sorted(glob.glob(os.path.join(folder, pattern))):
         csv_path = json_path[: -len(".json")] + ".csv"
         if os.path.exists(csv_path):
-            out.append((csv_path, read_json(json_path), read_rows(csv_path)))
+            out.append((csv_path, *read_finished_job(csv_path, json_path)))
     return out
 
 
 def load_groups(folder: str, metric: str, finished_only: bool = False) -> dict[tuple[str, str, str], Group]:
     """Every per-job CSV of ``folder``, grouped by (suite, env, method); ``finished_only``: only the jobs whose
-    summary JSON (written when a job ends) exists, so that a running job's partial curve counts nowhere."""
+    summary JSON (written when a job ends) exists, so that a running job's partial curve counts nowhere. A finished
+    job is read by :func:`read_finished_job`; a running job's damaged CSV is reported and left out."""
     groups: dict[tuple[str, str, str], Group] = {}
     for path in sorted(glob.glob(os.path.join(folder, "*__s*.csv"))):
         match = _JOB.match(os.path.basename(path))
-        if match is None or (finished_only and not os.path.exists(path[: -len(".csv")] + ".json")):
+        json_path = path[: -len(".csv")] + ".json"
+        finished = os.path.exists(json_path)
+        if match is None or (finished_only and not finished):
             continue
-        rows = [(int(r["env_steps"]), float(r[metric])) for r in read_rows(path) if metric in r]  # (other metrics:
+        if finished:
+            job_rows = read_finished_job(path, json_path)[1]
+        else:
+            try:
+                job_rows = read_rows(path)
+            except DamagedResultsError as exc:
+                warnings.warn(f"{exc}; a running job's rows, left out", stacklevel=2)
+                continue
+        rows = [(int(r["env_steps"]), float(r[metric])) for r in job_rows if metric in r]  # (other metrics:
         # e.g. the throughput suite's steps_per_second beside the goalGAIL curves)
         if not rows:
             continue

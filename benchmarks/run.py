@@ -50,7 +50,7 @@ if HERE not in sys.path:
 from suites import SUITES, Suite  # noqa: E402  (beside this script)
 
 from sb3_goalgan.common.io import DamagedFileError, read_json  # noqa: E402
-from sb3_goalgan.common.results import read_rows, write_rows, write_summary  # noqa: E402
+from sb3_goalgan.common.results import DamagedResultsError, read_rows, write_rows, write_summary  # noqa: E402
 
 RESULTS = os.path.join(HERE, "results")
 OVERRIDE_SECTIONS = {"learner", "curriculum", "wrapper", "coverage", "options"}
@@ -139,7 +139,12 @@ def _entry(job: Job) -> Any:
             if section != "options":
                 overrides.setdefault(section, {}).update(values)
     if suite.kind == "curriculum":
-        overrides.setdefault("curriculum", {})["method"] = job.method
+        # The job's method, with the settings of the entry's (or the overrides') method spec that it takes.
+        from sb3_goalgan.goalgan.samplers import switch_method
+
+        curriculum = overrides.setdefault("curriculum", {})
+        curriculum["method"] = switch_method(curriculum.get("method", entry.curriculum_kwargs().get("method")),
+                                             job.method)
         overrides.setdefault("coverage", {})["eval_freq"] = job.eval_every or suite.eval_every
     return entry.override(**overrides)
 
@@ -327,6 +332,36 @@ def _complete_steps(job: Job, paths: dict[str, str]) -> int | None:
     return done
 
 
+def _overrides_of(summary: dict[str, Any]) -> Any:
+    """The ``--overrides`` a finished job ran with (parsed), from its JSON (older JSONs: from its command)."""
+    text = summary.get("overrides")
+    if text is None:
+        args = shlex.split(str(summary.get("command", "")))
+        text = args[args.index("--overrides") + 1] if "--overrides" in args[:-1] else ""
+    return json.loads(text) if text else {}
+
+
+def _check_same_overrides(job: Job, json_path: str) -> None:
+    """Refuse to extend (or rerun) a finished job with other ``--overrides``: its CSV would mix two settings under
+    one name, and its JSON would record only the new ones."""
+    try:
+        summary = read_json(json_path)
+    except DamagedFileError:
+        return  # reported and rerun by _finished_steps
+    try:
+        before = _overrides_of(summary)
+    except (ValueError, IndexError) as exc:
+        raise SystemExit(f"{json_path}: the overrides it ran with are unreadable ({exc}); not extending it") from exc
+    now = json.loads(job.overrides) if job.overrides else {}
+    if before != now:
+        raise SystemExit(
+            f"{job.name}: finished with --overrides {json.dumps(before) if before else '(none)'}; extending it with "
+            f"--overrides {json.dumps(now) if now else '(none)'} would mix two settings in "
+            f"{os.path.basename(json_path)[:-5]}"
+            ".csv: give the new setting its own --tag (e.g. --tag <name>), or extend it with its own overrides"
+        )
+
+
 def run_one(job: Job, results: str, verbose: int = 1) -> int:
     """Run (or resume, or extend) one job in this process; returns 0, or 1 if it was already done (skipped)."""
     import torch as th
@@ -343,6 +378,7 @@ def run_one(job: Job, results: str, verbose: int = 1) -> int:
         if not (job.budget > done and has_checkpoint):
             print(f"skip {job.name} (done at {done} env steps)")
             return 1
+        _check_same_overrides(job, paths["json"])
         print(f"extend {job.name} from {done} to {job.budget} env steps")
         os.remove(paths["json"])  # unfinished until the extension ends
     elif os.path.exists(paths["csv"]) and not has_checkpoint:
@@ -350,7 +386,7 @@ def run_one(job: Job, results: str, verbose: int = 1) -> int:
     print(f"run {job.name}", flush=True)
     start = time.time()
     summary = KINDS[job.spec.kind](job, paths, verbose)
-    summary.update(elapsed_seconds_this_session=time.time() - start, command=job.command(),
+    summary.update(overrides=job.overrides, elapsed_seconds_this_session=time.time() - start, command=job.command(),
                    host=platform.node(), python=platform.python_version())
     write_summary(paths["json"], summary)
     print(json.dumps({k: v for k, v in summary.items() if k not in ("curve", "final_coverage_map", "label_history",
@@ -475,7 +511,11 @@ def job_status(job: Job, results: str) -> dict[str, Any]:
     steps = _complete_steps(job, paths)
     if steps is not None:
         return {"job": job, "state": "done", "env_steps": steps}
-    rows = read_rows(paths["csv"]) if os.path.exists(paths["csv"]) else []
+    try:
+        rows = read_rows(paths["csv"]) if os.path.exists(paths["csv"]) else []
+    except DamagedResultsError as exc:  # rewritten from the checkpoint's rows when the job resumes
+        print(f"warning: {exc}", file=sys.stderr)
+        rows = []
     last = max((int(float(r["env_steps"])) for r in rows if r.get("env_steps") not in (None, "")), default=0)
     if _lock_held(paths["lock"]):
         state = "running"
@@ -576,6 +616,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.status:
         print_status(jobs, results)
         return 0
+    for job in jobs:  # before any job starts: a finished job under this name holds another setting
+        if os.path.exists(job.paths(results)["json"]):
+            _check_same_overrides(job, job.paths(results)["json"])
     records = run_jobs(jobs, results, args.workers, args.ray_address, args.ray_cpus_per_job, args.verbose)
     failed = [r for r in records if r["returncode"] not in (0, BUSY)]
     for record in failed:

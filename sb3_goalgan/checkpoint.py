@@ -202,9 +202,6 @@ class TrainingCheckpoint:
         for key in ("counts", "meta"):
             if not isinstance(manifest.get(key), dict):
                 raise CheckpointError(f"{manifest_path}: '{key}' must be an object, got {manifest.get(key)!r:.80}")
-        if not isinstance(manifest["counts"].get("num_timesteps"), int):
-            raise CheckpointError(f"{manifest_path}: counts.num_timesteps must be an int, "
-                                  f"got {manifest['counts'].get('num_timesteps')!r:.80}")
         for name, expected in manifest["files"].items():
             if name not in PART_NAMES:
                 raise CheckpointError(f"{manifest_path}: lists {name!r:.80}, not a checkpoint part (one of "
@@ -322,9 +319,9 @@ class TrainingCheckpoint:
                 raise CheckpointError(f"{path}/vecnormalize.pkl: statistics of {_normalizer_count(venv)} observations, "
                                       f"the manifest says {counts.get('vecnormalize_count')}")
         model = model_class.load(need("model.zip"), env=venv, **{"device": "cpu", **load_kwargs})
-        if int(model.num_timesteps) != counts["num_timesteps"]:
+        if int(model.num_timesteps) != counts.get("num_timesteps"):
             raise CheckpointError(f"{path}/model.zip: {model.num_timesteps} env steps, the manifest says "
-                                  f"{counts['num_timesteps']}")
+                                  f"{counts.get('num_timesteps')}")
         if isinstance(model, OffPolicyAlgorithm):
             model.load_replay_buffer(need("replay_buffer.pkl"))
             buffer = model.replay_buffer

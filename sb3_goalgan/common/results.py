@@ -18,7 +18,7 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
+from sb3_goalgan.common.io import DamagedFileError, atomic_write_json, atomic_write_text
 
 #: The key columns, before the metric column.
 KEY_COLUMNS = ("method", "env", "seed", "env_steps")
@@ -65,30 +65,65 @@ def append_row(path: PathLike, row: Mapping[str, Any], metric: str) -> None:
     write_rows(path, [*old, row], metric)
 
 
+class DamagedResultsError(DamagedFileError):
+    """A results CSV with a damaged row (cut short, a field that is not a number): the message names the file and
+    the line."""
+
+
 def read_rows(paths: PathLike | Sequence[PathLike]) -> list[dict[str, Any]]:
     """Rows of one or more results CSVs as dicts (``method``, ``env``, ``seed`` strings, ``env_steps`` int, the
-    metric and any other number float)."""
+    metric and any other number float).
+
+    Every row is checked: all columns present, ``env_steps`` an integer, the other numbers numbers, and the file's
+    last line complete (the writer ends every line with a line break; a last line without one was cut, e.g. a
+    coverage ``0.`` left of ``0.95``).
+
+    :raises DamagedResultsError: naming the file and the line of the first damaged row
+    """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     rows: list[dict[str, Any]] = []
     for path in paths:
         with open(path, newline="") as f:
-            rows.extend(_parse_row(row) for row in csv.DictReader(f))
+            text = f.read()
+        rows.extend(parse_rows(text, os.fspath(path)))
     return rows
 
 
-def _parse_row(row: Mapping[str, str]) -> dict[str, Any]:
+def parse_rows(text: str, source: str) -> list[dict[str, Any]]:
+    """The rows of the CSV ``text`` (read from ``source``, named in errors); see :func:`read_rows`."""
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    rows = []
+    for row in reader:
+        line = reader.line_num
+        if None in row or any(value is None for value in row.values()):
+            n_given = sum(value is not None for key, value in row.items() if key is not None)
+            raise DamagedResultsError(f"{source}, line {line}: {n_given} values for {len(reader.fieldnames or ())} "
+                                      f"columns ({_line_text(row)}): a row cut short or garbled")
+        rows.append(_parse_row(row, source, line))
+    if text and not text.endswith("\n"):
+        raise DamagedResultsError(f"{source}, line {reader.line_num}: the last line has no line break: it was cut "
+                                  f"short ({text.splitlines()[-1][-80:]!r})")
+    return rows
+
+
+def _line_text(row: Mapping[Any, Any]) -> str:
+    return ",".join(str(v) for k, v in row.items() if k is not None and v is not None)[:80]
+
+
+def _parse_row(row: Mapping[str, str], source: str = "", line: int = 0) -> dict[str, Any]:
     parsed: dict[str, Any] = {}
     for key, value in row.items():
         if key in ("method", "env", "seed"):
             parsed[key] = value
-        elif key == "env_steps":
-            parsed[key] = int(float(value))
-        else:
-            try:
-                parsed[key] = float(value)
-            except (TypeError, ValueError):
-                parsed[key] = value
+            continue
+        try:
+            number = float(value)
+            parsed[key] = int(number) if key == "env_steps" else number
+        except (TypeError, ValueError, OverflowError):
+            if key in KEY_COLUMNS or key in METRICS:
+                raise DamagedResultsError(f"{source}, line {line}: {key} is {value!r}, not a number") from None
+            parsed[key] = value
     return parsed
 
 
@@ -98,4 +133,5 @@ def write_summary(path: PathLike, summary: Mapping[str, Any]) -> None:
     atomic_write_json(os.fspath(path), dict(summary), indent=2)
 
 
-__all__ = ["KEY_COLUMNS", "METRICS", "columns", "rows_text", "write_rows", "append_row", "read_rows", "write_summary"]
+__all__ = ["KEY_COLUMNS", "METRICS", "DamagedResultsError", "columns", "rows_text", "write_rows", "append_row",
+           "read_rows", "parse_rows", "write_summary"]
