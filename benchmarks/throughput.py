@@ -322,7 +322,7 @@ def compare(runs: list[str] | tuple[str, ...], steps: int, warmup: int, repeats:
             row["same_rows_speed_ratio"] = sps / sps_of[sb3_by_rows[rows]]
         summary["table"][name] = row
         # One entry per pair (run, reference): vs sb3, and vs the sb3 run with as many rows per gradient step.
-        for ref in dict.fromkeys(r for r in ("sb3", sb3_by_rows.get(rows)) if r is not None and r != name):
+        for ref in dict.fromkeys(r for r in ("sb3", sb3_by_rows.get(rows)) if r in sps_of and r != name):
             summary["ratios"][f"{name}/{ref}"] = dict(run=name, reference=ref, ratio=sps / sps_of[ref],
                                                       memory_ratio=rss / rss_of[ref],
                                                       same_rows=results[ref][0]["rows_per_gradient_step"] == rows)

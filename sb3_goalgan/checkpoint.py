@@ -27,12 +27,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import pickle
 import random
 import re
 import shutil
 import warnings
-import zipfile
 from typing import Any
 
 import numpy as np
@@ -348,8 +346,9 @@ class TrainingCheckpoint:
                 manifest = self._verified[1] if cached else self.verify(path)  # type: ignore[index]
                 model, loaded_venv, rng = self._load_snapshot(path, manifest, model_class, venv, callback,
                                                               load_kwargs)
-            except (CheckpointError, OSError, EOFError, ValueError, RuntimeError, KeyError, TypeError,
-                    pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+            except Exception as exc:  # noqa: BLE001 - a part that does not load, whatever its loader raises
+                if not isinstance(exc, CheckpointError):
+                    exc = CheckpointError(f"{path}: does not load ({type(exc).__name__}: {str(exc)[:300]})")
                 errors.append(str(exc))
                 failed.append(path)
                 warnings.warn(f"skipping a checkpoint that does not load: {exc}", stacklevel=2)

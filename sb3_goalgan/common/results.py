@@ -84,8 +84,11 @@ def read_rows(paths: PathLike | Sequence[PathLike]) -> list[dict[str, Any]]:
         paths = [paths]
     rows: list[dict[str, Any]] = []
     for path in paths:
-        with open(path, newline="") as f:
-            text = f.read()
+        try:
+            with open(path, newline="") as f:
+                text = f.read()
+        except UnicodeDecodeError as exc:
+            raise DamagedResultsError(f"{os.fspath(path)}: not a text file ({exc})") from exc
         rows.extend(parse_rows(text, os.fspath(path)))
     return rows
 
@@ -94,17 +97,28 @@ def parse_rows(text: str, source: str) -> list[dict[str, Any]]:
     """The rows of the CSV ``text`` (read from ``source``, named in errors); see :func:`read_rows`."""
     reader = csv.DictReader(io.StringIO(text, newline=""))
     rows = []
-    for row in reader:
-        line = reader.line_num
-        if None in row or any(value is None for value in row.values()):
-            n_given = sum(value is not None for key, value in row.items() if key is not None)
-            raise DamagedResultsError(f"{source}, line {line}: {n_given} values for {len(reader.fieldnames or ())} "
-                                      f"columns ({_line_text(row)}): a row cut short or garbled")
-        rows.append(_parse_row(row, source, line))
+    try:
+        for row in reader:
+            rows.append(_checked_row(reader, row, source))
+    except csv.Error as exc:  # a NUL byte, an unterminated quote
+        raise DamagedResultsError(f"{source}, line {reader.line_num}: not CSV ({exc})") from exc
     if text and not text.endswith("\n"):
         raise DamagedResultsError(f"{source}, line {reader.line_num}: the last line has no line break: it was cut "
                                   f"short ({text.splitlines()[-1][-80:]!r})")
     return rows
+
+
+def _checked_row(reader: csv.DictReader, row: dict[Any, Any], source: str) -> dict[str, Any]:
+    """One row, checked (all columns there) and parsed; the header must be the results format's."""
+    line = reader.line_num
+    if tuple(reader.fieldnames or ())[: len(KEY_COLUMNS)] != KEY_COLUMNS:
+        raise DamagedResultsError(f"{source}, line 1: header {reader.fieldnames}, expected "
+                                  f"{','.join(KEY_COLUMNS)},<metric>")
+    if None in row or any(value is None for value in row.values()):
+        n_given = sum(value is not None for key, value in row.items() if key is not None)
+        raise DamagedResultsError(f"{source}, line {line}: {n_given} values for {len(reader.fieldnames or ())} "
+                                  f"columns ({_line_text(row)}): a row cut short or garbled")
+    return _parse_row(row, source, line)
 
 
 def _line_text(row: Mapping[Any, Any]) -> str:

@@ -83,9 +83,23 @@ def load_minari(
     :param state_only: drop the actions
     :raises ImportError: if ``minari`` is not installed
     :raises FileNotFoundError: if no such local dataset exists
-    :raises DemonstrationError: if the dataset is not in the goal-env layout (naming the field)
+    :raises DemonstrationError: if the dataset is not in the goal-env layout (naming the field), or its files are
+        damaged (naming the dataset); Minari's files are HDF5 arrays and JSON metadata, nothing is unpickled
     """
     minari = _import_minari()
+    try:
+        return _load_minari(minari, dataset_id_or_path, max_episodes, state_only)
+    except (FileNotFoundError, DemonstrationError):
+        raise
+    except Exception as exc:  # a damaged dataset: h5py's OSError, KeyError of a missing group, JSON errors, ...
+        raise DemonstrationError(
+            f"{str(dataset_id_or_path)!r}: not a readable Minari dataset ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0][:200] if str(exc) else ''})"
+        ) from exc
+
+
+def _load_minari(minari: Any, dataset_id_or_path: str | os.PathLike, max_episodes: int | None,
+                 state_only: bool) -> Demonstrations:
     dataset = _open_dataset(minari, dataset_id_or_path)
     obs_space = dataset.observation_space
     if not isinstance(obs_space, spaces.Dict) or any(key not in obs_space.spaces for key in OBS_KEYS):

@@ -204,13 +204,14 @@ class DemoHerReplayBuffer(HerReplayBuffer):
             the step (the count of ``add`` calls of this buffer): stored, a NaN reaches the critic's targets and
             turns every weight into NaN within a few gradient steps
         """
-        values: dict[str, Any] = {"reward": reward, "action": action}
-        for key, value in obs.items():
-            values[f"obs[{key!r}]"] = value
-        for key, value in next_obs.items():
-            values[f"next_obs[{key!r}]"] = value
-        check_finite_values(type(self).__name__ + ".add", f"step {self.n_adds} (buffer row {self.pos})", values,
-                            per_env=True)
+        isfinite = np.isfinite  # one reduction per array on the fast path; the message is built only on failure
+        if not (isfinite(reward).all() and isfinite(action).all() and all(isfinite(v).all() for v in obs.values())
+                and all(isfinite(v).all() for v in next_obs.values())):
+            values: dict[str, Any] = {"reward": reward, "action": action}
+            values.update({f"obs[{key!r}]": value for key, value in obs.items()})
+            values.update({f"next_obs[{key!r}]": value for key, value in next_obs.items()})
+            check_finite_values(type(self).__name__ + ".add", f"step {self.n_adds} (buffer row {self.pos})", values,
+                                per_env=True)
         self.n_adds += 1
         # ep_length changes only when an episode ends, or when an old episode is overwritten (full buffer).
         if self.full or np.any(done):
