@@ -70,22 +70,33 @@ class Suite:
 POINT_MASS = tuple(f"sb3_goalgan/PointMass{n}D-v0" for n in range(2, 7))
 _GOALGAN = tuple(m for m in CURRICULUM_METHODS if m != "mega")
 # The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
-# other methods label from training episodes alone.
-_ORACLE = {"oracle": {"curriculum": dict(n_rollouts=2, oracle_max_batches=2)}}
-# Goal GAN with the Goal GAN issue's curriculum options, for the larger SAC + HER suites: labels from the success
-# model (free and graded where 20 goals per 10k steps get 0-2 attempts each), a stalled goal set pushed outward,
-# old goals replayed against forgetting. Goal GAN's only: the baselines keep the entry's settings.
-PREDICTOR = {"curriculum": dict(label_source="predictor", n_rollouts=0, stall_patience=2, stall_threshold=0.1,
-                                replay_old_fraction=0.2)}
-# PREDICTOR with the labels from the learner's critic, calibrated on the episodes (label_source="critic"), instead of
+# other methods label from training episodes alone: 2 per goal, at most 2 batches on the mazes, 1 per goal (5 batches)
+# on the point mass.
+_ORACLE = {"oracle": {"curriculum": dict(method={"name": "oracle", "n_rollouts": 2, "max_batches": 2})}}
+_ORACLE_POINT_MASS = {"oracle": {"curriculum": dict(method={"name": "oracle", "n_rollouts": 1})}}
+# The SAC + HER Goal GAN of the off-policy preset (sb3_goalgan/goalgan/presets.py), spelled out: labels from the
+# success model (free and graded where 20 goals per 10k steps get 0-2 attempts each), a stalled goal set pushed
+# outward, old goals replayed against forgetting. The rows measured before it became the default ran it as
+# `--tag predictor --overrides '<this JSON>'`.
+PREDICTOR = {"curriculum": dict(labeler="predictor", guards=[{"name": "stall", "patience": 2, "threshold": 0.1},
+                                                              {"name": "replay", "fraction": 0.2}])}
+# PREDICTOR with the labels from the learner's critic, calibrated on the episodes (labeler "critic"), instead of
 # the kernel success model: a critic trained with HER on every achieved goal knows goals no episode was sent to.
-CRITIC = {"curriculum": dict(PREDICTOR["curriculum"], label_source="critic")}
-# The multi-path maze's Goal GAN with 200 goals per iteration (20 gave each goal too few attempts for the success
-# model), the frontier push when the GOID share stays low and noisy goals reflected back into the goal box rather
-# than clipped onto its walls. Chosen on seed 2 (session 25); seeds 0 and 1 were run after it with no change.
-FRONTIER = {"curriculum": dict(n_goals=200, frontier_patience=2, out_of_bounds="reflect")}
-# The ``--tag`` variant whose Goal GAN a suite's targets are read on, where it is not the suite's own setting: the
-# U-maze "again with the new labelling", the multi-path maze's chosen setting.
+CRITIC = {"curriculum": dict(PREDICTOR["curriculum"], labeler="critic")}
+# The SAC Goal GAN before the off-policy preset: labels from the training episodes topped up with one rollout per goal,
+# no guards (`--tag rollout-labels --overrides '<this JSON>'` measures it again).
+ROLLOUT_LABELS = {"curriculum": dict(labeler={"name": "both", "n_rollouts": 1}, guards=[])}
+# The multi-path maze's Goal GAN, its suite's own: the off-policy preset with 200 goals per iteration (20 gave each
+# goal too few attempts for the success model), the frontier push when the goal buffer stops spreading and noisy goals
+# reflected back into the goal box rather than clipped onto its walls. Chosen on seed 2; seeds 0 and 1 were run after
+# it with no change. Its earlier setting, the preset alone: `--tag ngoals20 --overrides '<MEDIUM_PRESET JSON>'`.
+FRONTIER = {"curriculum": dict(n_goals=200, guards=[*PREDICTOR["curriculum"]["guards"],
+                                                    {"name": "frontier", "patience": 2}],
+                               method={"name": "goalgan", "out_of_bounds": "reflect"})}
+MEDIUM_PRESET = {"curriculum": dict(n_goals=20, guards=PREDICTOR["curriculum"]["guards"], method="goalgan")}
+# The ``--tag`` variant whose Goal GAN a suite's targets are read on, where it is not the suite's own job: the rows
+# of the settings that are now these suites' defaults were measured under these tags (before they became defaults);
+# an entry leaves once its suite's default jobs are rerun.
 TARGET_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {"umaze_sac_neg": ("predictor", PREDICTOR),
                                                           "medium_sac": ("ngoals200-frontier", FRONTIER)}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
@@ -94,20 +105,19 @@ _PICTURES = {"pictures": ("goalgan",)}
 SUITES: dict[str, Suite] = {s.name: s for s in (
     # -- Goal GAN (Florensa et al. 2018): coverage ------------------------------------------------------------------
     Suite("pointmass", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", POINT_MASS, _GOALGAN,
-          steps=500_000, eval_every=50_000,
+          steps=500_000, eval_every=50_000, method_overrides=_ORACLE_POINT_MASS,
           description="N-dim point mass (N = 2..6), TRPO: coverage of the feasible goals, Goal GAN vs baselines"),
     Suite("umaze_trpo", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", ("PointMaze_UMaze-v3",), _GOALGAN,
           steps=1_000_000, eval_every=100_000, method_overrides=_ORACLE,
           description="U-maze, fixed start, TRPO (the paper's learner)"),
-    # Labels from the training episodes topped up with one rollout per goal: 20 goals per 10k steps get 1-3
-    # episodes each, so episode labels alone are 0, 1/2 or 1. The baselines label from episodes only either way.
+    # A record of the 0 / 1 reward, with the Goal GAN it was measured with: labels from the training episodes topped
+    # up with one rollout per goal (20 goals per 10k steps get 1-3 episodes each), no guards.
     Suite("umaze_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_UMaze-v3",),
           ("goalgan", "uniform_feasible"), steps=150_000, eval_every=10_000,
-          overrides={"curriculum": dict(label_source="both", n_rollouts=1), "wrapper": dict(reward_type="env")},
+          overrides={"curriculum": ROLLOUT_LABELS["curriculum"], "wrapper": dict(reward_type="env")},
           description="U-maze, fixed start, SAC + HER with the maze's 0 / 1 reward"),
     Suite("umaze_sac_neg", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_UMaze-v3",),
           ("goalgan", "uniform_feasible", "uniform", "mega"), steps=150_000, eval_every=10_000,
-          overrides={"curriculum": dict(label_source="both", n_rollouts=1)},
           description="U-maze, fixed start, SAC + HER with the -1 / 0 reward"),
     # The paper's multi-path maze, its Ant and a longer maze; "uniform" samples the whole goal box (the paper's
     # baseline), "uniform_feasible" only the free cells (privileged).
@@ -115,22 +125,22 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           seeds=(0,), steps=2_000_000, eval_every=200_000, method_overrides=_ORACLE, options=_PICTURES,
           description="multi-path maze (PointMaze_Medium), fixed start, TRPO (the paper's learner)"),
     Suite("medium_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Medium-v3",), _SAC_METHODS,
-          steps=300_000, eval_every=20_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
-          description="multi-path maze, fixed start, SAC + HER (-1 / 0), Goal GAN with success-model labels"),
+          steps=300_000, eval_every=20_000, method_overrides={"goalgan": FRONTIER}, options=_PICTURES,
+          description="multi-path maze, fixed start, SAC + HER (-1 / 0), Goal GAN with 200 goals, frontier push"),
     Suite("large_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("PointMaze_Large-v3",), _SAC_METHODS,
-          seeds=(0,), steps=500_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
+          seeds=(0,), steps=500_000, eval_every=50_000, options=_PICTURES,
           description="large maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antumaze_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_UMaze-v5",), _SAC_METHODS,
-          seeds=(0,), steps=500_000, eval_every=50_000, method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
+          seeds=(0,), steps=500_000, eval_every=50_000, options=_PICTURES,
           description="Ant in the U-maze, fixed start, SAC + HER (-1 / 0)"),
     Suite("antopen_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac", ("AntMaze_Open-v5",),
           ("goalgan", "uniform"), seeds=(0,), steps=500_000, eval_every=50_000,
-          method_overrides={"goalgan": PREDICTOR}, options=_PICTURES,
+          options=_PICTURES,
           description="Ant in free space (AntMaze_Open), SAC + HER (-1 / 0)"),
     # A record of how far HER alone gets on a small goal space (no target).
     Suite("pointmass_sac", "curriculum", "goalgan", "goalgan_sac.yml", "sac",
           ("sb3_goalgan/PointMass4D-v0", "sb3_goalgan/PointMass6D-v0"), ("goalgan", "uniform"), seeds=(0,),
-          steps=100_000, eval_every=10_000, method_overrides={"goalgan": PREDICTOR},
+          steps=100_000, eval_every=10_000,
           description="N-dim point mass (N = 4, 6), SAC + HER (-1 / 0): Goal GAN vs uniform"),
     # -- goalGAIL (Ding et al. 2019): success rate ------------------------------------------------------------------
     Suite("expert", "goalgail", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4", "FetchPush-v4"),

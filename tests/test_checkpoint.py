@@ -190,8 +190,8 @@ CHILD = textwrap.dedent("""
     run = run_curriculum(
         "sb3_goalgan/PointMass2D-v0", method="goalgan", learner="sac_her", seed=0, total_env_steps=1_500,
         eval_every=500, n_eval_rollouts=1,
-        callback_kwargs=dict(n_goals=10, steps_per_iteration=700, label_source="episodes", gan_iterations=3,
-                             init_gan_iterations=3, init_episodes=1),
+        callback_kwargs=dict(n_goals=10, steps_per_iteration=700, labeler="episodes",
+                             method=dict(name="goalgan", gan_iterations=3, init_gan_iterations=3, init_episodes=1)),
         learner_kwargs=dict(learning_starts=200, batch_size=16, buffer_size=5_000, policy_kwargs=dict(net_arch=[8])),
         csv_path=os.path.join(out, "job.csv"), checkpoint_dir=os.path.join(out, "ckpt"), keep_checkpoint=True,
     )

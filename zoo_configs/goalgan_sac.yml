@@ -3,8 +3,9 @@
 #
 #   python -m sb3_goalgan.zoo train --algo sac --env PointMaze_UMaze-v3 -conf zoo_configs/goalgan_sac.yml
 #
-# Settings: the umaze_sac_neg suite of benchmarks/suites.py reads the maze entry and tops the labels up with one
-# rollout per goal (label_source both, n_rollouts 1: a -params override in its JSON's zoo command).
+# Settings: the Goal GAN of these entries is the off-policy preset's (success-model labels, stall guard, old-goal
+# replay: the umaze_sac_neg suite's measured best); the multi-path maze's suite adds 200 goals, the frontier guard and
+# reflected goals (benchmarks/suites.py, a -params override in its JSON's zoo command).
 # reward_type negative_sparse (-1 / 0): why HER needs it with episodes that end on success is in
 # GoalCurriculumWrapper's docstring; the 0 / 1 reward's results are in benchmarks/results/goalgan/README.md.
 
@@ -23,15 +24,11 @@ sb3_goalgan/PointMass2D-v0: &pointmass
   policy_kwargs: "dict(net_arch=[256, 256])"
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        # The off-policy preset (sb3_goalgan/goalgan/presets.py) gives the rest: success-model labels, the stall
+        # guard and old-goal replay, GAN c = 1, 100 / 300 GAN steps, 5 initial episodes.
         method: goalgan
         n_goals: 20
         steps_per_iteration: 10000
-        label_source: episodes
-        n_rollouts: 0
-        gan_iterations: 100
-        init_gan_iterations: 300
-        init_episodes: 5
-        gan_kwargs: {c: 1.0}
         adapter_kwargs: *pointmass_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 10000
@@ -62,16 +59,10 @@ PointMaze_UMaze-v3: &maze
   policy_kwargs: "dict(net_arch=[256, 256])"
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
-        method: goalgan
+        # Goal noise 0.15 of the half-width (a quarter of a maze cell); the rest from the off-policy preset.
+        method: {name: goalgan, goal_noise_std: 0.15}
         n_goals: 20
         steps_per_iteration: 10000
-        label_source: episodes
-        n_rollouts: 0
-        gan_iterations: 100
-        init_gan_iterations: 300
-        init_episodes: 5
-        gan_kwargs: {c: 1.0}
-        goal_noise_std: 0.15
         adapter_kwargs: *maze_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 10000

@@ -30,18 +30,12 @@ sb3_goalgan/PointMass2D-v0: &pointmass
   policy_kwargs: "dict(net_arch=[64, 64])"
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
+        # The on-policy preset (sb3_goalgan/goalgan/presets.py) gives the rest: labels from the episodes and one
+        # rollout per goal, GAN c = 1, goal noise 0.1 of the goal box's half-width, 200 / 500 GAN steps, 20 initial
+        # episodes.
         method: goalgan
         n_goals: 200
         steps_per_iteration: 20000
-        label_source: both
-        n_rollouts: 1
-        gan_iterations: 200
-        init_gan_iterations: 500
-        init_episodes: 20
-        gan_kwargs: {c: 1.0}
-        # 0.1 of the goal box's half-width (0.5 absolute), the original point_nd setting: the noise puts goals
-        # past the policy's frontier (benchmarks/results/goalgan/README.md, "Why these settings").
-        goal_noise_std: 0.1
         adapter_kwargs: *pointmass_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 100000
@@ -71,17 +65,12 @@ PointMaze_UMaze-v3: &maze
   policy_kwargs: "dict(net_arch=[64, 64])"
   callback:
     - sb3_goalgan.zoo.callbacks.GoalGANCallback:
-        method: goalgan
+        # Goal noise 0.15 of the half-width: a quarter of a maze cell, as the original maze runs; labels from the
+        # training episodes alone (what the maze suites measured); the rest from the on-policy preset.
+        method: {name: goalgan, init_episodes: 10, goal_noise_std: 0.15}
+        labeler: episodes
         n_goals: 50
         steps_per_iteration: 40000
-        label_source: episodes
-        n_rollouts: 0
-        gan_iterations: 200
-        init_gan_iterations: 500
-        init_episodes: 10
-        gan_kwargs: {c: 1.0}
-        # 0.15 of the half-width: a quarter of a maze cell, as the original maze runs.
-        goal_noise_std: 0.15
         adapter_kwargs: *maze_adapter
     - sb3_goalgan.zoo.callbacks.CoverageEvalCallback:
         eval_freq: 100000

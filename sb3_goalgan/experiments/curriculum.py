@@ -21,6 +21,7 @@ from sb3_goalgan.experiments.config import ZooEntry
 from sb3_goalgan.experiments.evaluation import CoverageEvaluator
 from sb3_goalgan.experiments.loop import LoopResult, fixed_chunks, run_resumable
 from sb3_goalgan.goalgan.callback import GoalGANCallback
+from sb3_goalgan.goalgan.samplers import sampler_class, switch_method
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.coverage import CoverageResult
 
@@ -114,8 +115,12 @@ def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
         raise ValueError(f"{entry.conf}: the sac learner of a curriculum job takes HerReplayBuffer")
     wrapper = entry.wrapper_kwargs()
     callback_kwargs = entry.curriculum_kwargs()
+    method = callback_kwargs.pop("method", "goalgan")
+    name = sampler_class(method).name
+    if method != name:  # a spec with the method's own settings: run_curriculum builds it (switch_method)
+        callback_kwargs["method"] = method
     return dict(
-        method=callback_kwargs.pop("method", "goalgan"), learner=ZOO_LEARNERS[algo], learner_kwargs=learner_kwargs,
+        method=name, learner=ZOO_LEARNERS[algo], learner_kwargs=learner_kwargs,
         callback_kwargs=callback_kwargs, env_kwargs=entry.env_kwargs(),
         adapter_kwargs=wrapper.get("adapter_kwargs") or None, reward_type=wrapper.get("reward_type", "env"),
         n_eval_rollouts=int(entry.coverage_kwargs().get("n_rollouts", 1)),
@@ -203,8 +208,12 @@ def run_curriculum(
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
     model = make_learner(learner, env, seed, **(learner_kwargs or {}))
-    callback = GoalGANCallback(method=method, seed=seed, adapter_kwargs=adapter_kwargs, verbose=verbose,
-                               **(callback_kwargs or {}))
+    callback_kwargs = dict(callback_kwargs or {})
+    # ``callback_kwargs["method"]`` may be a method spec with settings (of this method or another: those this one
+    # takes carry over).
+    spec = switch_method(callback_kwargs.pop("method", None), method)
+    callback = GoalGANCallback(method=spec, seed=seed, adapter_kwargs=adapter_kwargs, verbose=verbose,
+                               **callback_kwargs)
     evaluator = CoverageEvaluator(eval_env, seed, n_eval_rollouts, adapter_kwargs)
     run = CurriculumRun()
 

@@ -2,30 +2,26 @@
 
 Every outer iteration (``steps_per_iteration`` env steps of the learner):
 
-1. label the goals of the current set as GOID or not (``label_source``): from the training episodes that
-   targeted them and/or from ``n_rollouts`` extra evaluation rollouts per goal (counted as env steps), or from a
-   goal-success model pooled over nearby goals that costs no env steps (``label_source="predictor"``,
-   :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`), or from the learner's critic, calibrated on
-   the training episodes (``label_source="critic"``, :mod:`~sb3_goalgan.goalgan.critic_labels`), also free;
-2. train the GAN on the labelled goals (skipped, and logged, when no goal is GOID: normal early and late);
-3. add GOID goals to the goal buffer (de-duplicated by ``coll_eps``);
-4. sample the next set: 2/3 fresh GAN goals (plus Gaussian noise, clipped to the bounds or reflected back inside:
-   ``out_of_bounds``) and 1/3 from the
-   buffer, and push it to every env copy with ``env_method("set_goals", ...)``.
+1. estimate the success of every goal of the current set and label it GOID or not (the *labeler*,
+   :mod:`~sb3_goalgan.goalgan.labelers`: from the training episodes, from extra rollouts counted as env steps, from a
+   success model pooled over nearby goals, or from the learner's critic);
+2. let the method learn from the labels (the *sampler*, :mod:`~sb3_goalgan.goalgan.samplers`: Goal GAN trains its
+   GAN on them, skipped and logged when no goal is GOID, and adds the GOID goals to the goal buffer);
+3. let the *guards* (:mod:`~sb3_goalgan.goalgan.guards`) claim their part of the next set (old goals replayed, a
+   stalled set replaced, goals pushed out at a frontier that stopped spreading);
+4. sample the next set (Goal GAN: 2/3 fresh GAN goals plus Gaussian noise, 1/3 from the buffer) and push it to every
+   env copy with ``env_method("set_goals", ...)``.
+
+The three kinds of parts each own their settings and see a narrow
+:class:`~sb3_goalgan.goalgan.context.CurriculumContext`, never this callback; the callback keeps the outer loop, the
+logging and save / load. What it does not get explicitly comes from a preset (:mod:`~sb3_goalgan.goalgan.presets`):
+by default the one the package's results back for the learner's family, chosen when the callback is attached.
 
 Observers (a goal-space picture per iteration, extra logs) subscribe with
 :meth:`GoalGANCallback.add_iteration_listener`; the callback itself draws nothing
 (:class:`sb3_goalgan.plotting.GoalSpacePlotCallback` is the picture, as a callback of its own).
 
-Opt-in additions: when the GOID share stays low (``stall_patience``), the next set is rejection-sampled on the
-success model from widely perturbed GAN / buffer goals, so that the curriculum keeps moving toward unsolved goals;
-``replay_old_fraction`` keeps a share of old, mastered goals in every set against forgetting; when the goals found
-so far stop spreading although they stay GOID (``frontier_patience``), part of every set is pushed outward from the
-sparse rim of the goal buffer.
-
-How each set is chosen is the method's :class:`~sb3_goalgan.goalgan.samplers.GoalSampler` (one class per method,
-registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run through the same loop, chosen by
-``method``:
+The methods (``method``), the paper's first:
 
 - ``goalgan``: the above;
 - ``fit_all``: the GAN trained on every attempted goal, without GOID labels (the paper's ablation);
@@ -39,9 +35,11 @@ registered in :data:`~sb3_goalgan.goalgan.samplers.SAMPLERS`); the baselines run
 
 from __future__ import annotations
 
+import inspect
+import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -49,262 +47,166 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_goalgan.goalgan.critic_labels import PlattCalibration, has_critic, start_state_values
-from sb3_goalgan.goalgan.frontier import OUT_OF_BOUNDS, lattice_cells, outermost, touched_cells
+from sb3_goalgan.goalgan.context import CurriculumContext
+from sb3_goalgan.goalgan.critic_labels import has_critic, start_state_values
 from sb3_goalgan.goalgan.gan import GoalGAN
 from sb3_goalgan.goalgan.goal_buffer import GoalBuffer
-from sb3_goalgan.goalgan.labels import (
-    GOID,
-    TOO_EASY,
-    TOO_HARD,
-    check_success_bounds,
-    difficulty_labels,
-    success_per_goal,
-)
-from sb3_goalgan.goalgan.samplers import GoalSampler, make_sampler, registered_methods, sampler_class
-from sb3_goalgan.goalgan.success_model import KernelSuccessModel, brier_score
+from sb3_goalgan.goalgan.guards import GoalPlan, Guard, make_guards
+from sb3_goalgan.goalgan.labelers import Labeler, make_labeler
+from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD, check_success_bounds, difficulty_labels
+from sb3_goalgan.goalgan.parts import PartSpec, check_keys, merge_spec, parse_spec
+from sb3_goalgan.goalgan.presets import AUTO, check_preset, format_settings, learner_family, preset_settings
+from sb3_goalgan.goalgan.samplers import GoalSampler, make_sampler, registered_methods
+from sb3_goalgan.goalgan.success_model import KernelSuccessModel
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.base import check_goals, make_registered_env
 from sb3_goalgan.goals.coverage import evaluate_coverage
 
 #: The registered goal-sampling methods (:mod:`sb3_goalgan.goalgan.samplers`), the paper's first.
 METHODS = registered_methods()
-LABEL_SOURCES = ("rollouts", "episodes", "both", "predictor", "critic")
-GOAL_NOISE_SCALES = ("bounds", "spread")
+#: The GAN's keyword arguments (:class:`~sb3_goalgan.goalgan.gan.GoalGAN`) a callback's ``gan_kwargs`` may set.
+GAN_KWARGS = tuple(p for p in inspect.signature(GoalGAN).parameters if p not in ("goal_low", "goal_high", "seed"))
+#: The GAN's arguments that shape its networks (a saved GAN loads only into one of the same shape).
+_GAN_SHAPE = ("noise_dim", "generator_hidden", "discriminator_hidden")
 
 #: An outer-iteration listener: called as ``listener(callback, goid_fraction)`` (see
 #: :meth:`GoalGANCallback.add_iteration_listener`).
 IterationListener = Callable[["GoalGANCallback", float], None]
 
 
+def check_gan_kwargs(gan_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """``gan_kwargs`` as a dict, or a ``ValueError`` naming an unknown key and the closest valid one."""
+    if gan_kwargs is None:
+        return {}
+    if not isinstance(gan_kwargs, dict):
+        raise TypeError(f"GoalGANCallback: gan_kwargs must be a dict, got {type(gan_kwargs).__name__}")
+    check_keys(gan_kwargs, GAN_KWARGS, "GoalGANCallback gan_kwargs")
+    return dict(gan_kwargs)
+
+
+def _to_saved(value: Any) -> Any:
+    """``value`` with every numpy array a tensor and every numpy scalar a Python number: what
+    ``torch.load(weights_only=True)`` reads back without running code."""
+    if isinstance(value, np.ndarray):
+        return th.from_numpy(np.array(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _to_saved(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_to_saved(v) for v in value)
+    return value
+
+
+def _from_saved(value: Any) -> Any:
+    """The inverse of :func:`_to_saved`: tensors back to numpy arrays (not for the GAN's torch state)."""
+    if isinstance(value, th.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _from_saved(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_from_saved(v) for v in value)
+    return value
+
+
 class GoalGANCallback(BaseCallback):
     """Automatic goal curriculum for any SB3 learner whose env copies are wrapped in
     :class:`~sb3_goalgan.goalgan.wrapper.GoalCurriculumWrapper`.
 
-    :param method: one of :data:`METHODS` (Goal GAN or a baseline of the paper): the name of a registered
-        :class:`~sb3_goalgan.goalgan.samplers.GoalSampler`
+    The curriculum is made of parts, each given by a *spec*: its registered name (``"mega"``), a dict with the name
+    and the class's keyword arguments (``{"name": "mega", "n_candidates": 1000}``, what a YAML file writes) or an
+    instance (``MegaSampler(n_candidates=1000)``). Whatever is left out (None) comes from the ``preset``; an argument
+    given overrides it: a part spec of the same name as the preset's merges its keyword arguments into the preset's,
+    another name replaces it, a list of guards replaces the preset's list (``guards=[]``: none), ``gan_kwargs`` keys
+    replace the preset's keys. For example ``GoalGANCallback(method="goalgan")`` on SAC + HER gets the success-model
+    labels, the stall guard and old-goal replay; ``GoalGANCallback(labeler={"name": "both", "n_rollouts": 3})``
+    keeps the rest of the preset. The resolved settings are logged in one line when the callback is attached
+    (:attr:`settings`) and saved with the curriculum.
+
+    :param method: the sampler, a spec of one of :data:`METHODS` (Goal GAN or a baseline of the paper,
+        :mod:`~sb3_goalgan.goalgan.samplers`), e.g. ``{"name": "goalgan", "goal_noise_std": 0.15}``
+    :param labeler: how each goal's success is estimated, a spec of one of ``"episodes"``, ``"rollouts"``,
+        ``"both"``, ``"predictor"``, ``"critic"`` (:mod:`~sb3_goalgan.goalgan.labelers`), e.g.
+        ``{"name": "predictor", "success_model_kwargs": {"bandwidth": "cv"}}``. Goal GAN's only: the baselines,
+        which do not choose goals by label, label from their training episodes (free, logged only)
+    :param guards: a list of guard specs, ``"stall"``, ``"frontier"``, ``"replay"``
+        (:mod:`~sb3_goalgan.goalgan.guards`), e.g. ``["stall", {"name": "replay", "fraction": 0.3}]``
+    :param preset: where the unset arguments come from (:mod:`~sb3_goalgan.goalgan.presets`): ``"auto"`` (the
+        learner family's preset, ``"on_policy"`` or ``"off_policy_her"``, chosen when the callback is attached),
+        one of those two by name, or ``"paper"`` (the paper's settings: LSGAN a=-1, b=1, c=0, rollout labels)
     :param n_goals: size of the goal set pushed each outer iteration
     :param steps_per_iteration: learner env steps per outer iteration
-    :param r_min: lower success bound of a GOID goal (paper: 0.1)
-    :param r_max: upper success bound of a GOID goal (paper: 0.9)
-    :param n_rollouts: extra labelling rollouts per goal (0: label from training episodes only)
-    :param label_source: ``"rollouts"``, ``"episodes"``, ``"both"`` (pooled outcomes) or ``"predictor"``: the
-        success model's estimate (below), which pools the training episodes of nearby goals, so that GOID labels
-        (Sec. 4.1, Eq. 3) are graded rather than 0 / 1/2 / 1 from a goal's own few attempts, at no env steps;
-        or ``"critic"``: the learner's value of each goal from the start state (``Q(s0, pi(s0, g), g)``, ``V(s0, g)``
-        for on-policy learners), mapped to a success probability by a logistic fit to the last
-        ``critic_calibration_records`` episode outcomes, refitted every outer iteration (a learner with a critic
-        only; the stall and frontier pushes then rate their candidates by it too). Goal GAN's only: the baselines,
-        which do not choose goals by label, label from their training episodes
-        (free, logged only)
-    :param gan_iterations: GAN minibatch steps per outer iteration (original code: 200-300)
-    :param init_gan_iterations: GAN steps of the initial fit to goals the untrained policy reaches
-    :param init_episodes: episodes of the untrained policy whose achieved goals initialise the GAN
-    :param buffer_fraction: share of each goal set replayed from the goal buffer (paper: 1/3)
-    :param coll_eps: a goal joins the buffer only if farther than this from every stored goal
-    :param goal_noise_std: std of Gaussian noise added to generated goals, in units of the goal-space
-        half-width per dimension (the GAN's normalised space). 0.1 = the original point_nd code's 0.5 on its
-        [-5, 5] goal box: the noise is what puts goals past the policy's frontier, where the GOID goals are
-        (the measured effect of this setting: ``benchmarks/results/goalgan/README.md``)
-    :param goal_noise_scale: what ``goal_noise_std`` is a fraction of, per dimension: ``"bounds"`` (the goal-space
-        half-width, the original code's fixed noise) or ``"spread"`` (the standard deviation of the goal buffer,
-        i.e. of every GOID goal found so far; the generated goals' spread while it holds fewer than two). A fixed noise
-        is the same in every dimension, so where the feasible goals fill only a thin slice of the box (the point
-        mass's [-0.3, 0.3] dims) most noisy goals leave the feasible set. The buffer, unlike the freshly
-        generated goals, only grows: scaling to the generated goals' own spread lets the noise shrink with a
-        narrowing GAN, which can starve the curriculum of goals past the frontier (measured:
-        ``benchmarks/results/goalgan/README.md``)
-    :param oracle_max_batches: the oracle's rejection sampling draws at most this many batches of
-        ``n_goals`` candidates per outer iteration
-    :param mega_n_candidates: MEGA (Pitis et al., ICML 2020, Sec. 4-5): achieved goals drawn as candidates each
-        outer iteration, of which the ``n_goals`` of lowest density are chosen (mrl: 500 per env and episode); at
-        least ``n_goals``
-    :param mega_kde_samples: MEGA: achieved goals the Gaussian kernel density estimate is fitted to (mrl: 10000)
-    :param mega_bandwidth: MEGA: the KDE's bandwidth on achieved goals standardised by their mean and standard
-        deviation (mrl: 0.1)
-    :param mega_value_cutoff: MEGA: candidates whose critic value from the start state, ``Q(s0, pi(s0, g), g)`` (or
-        ``V(s0, g)`` for on-policy learners), is below this are dropped as unreachable (mrl's ``cutoff``, here fixed,
-        in the learner's return units); None: no absolute cutoff
-    :param mega_value_quantile: MEGA: candidates whose critic value is below this quantile of the candidates' values
-        are dropped too (a cutoff that needs no knowledge of the reward scale); 0: none
+    :param goid_range: ``(R_min, R_max)``, the success bounds of a goal of intermediate difficulty (paper: 0.1, 0.9)
+    :param gan_kwargs: passed to :class:`~sb3_goalgan.goalgan.gan.GoalGAN` (:data:`GAN_KWARGS`: noise_dim, hidden
+        sizes, the LSGAN targets a, b, c, lr, batch_size, device) by the GAN-based methods
     :param label_env: env for labelling / initial / oracle rollouts: a gym env (wrapped here if needed),
         an env id, or None to build one from the training env's spec
-    :param label_deterministic: whether labelling rollouts use the deterministic policy (the original code
-        labels with the stochastic training policy)
-    :param gan_kwargs: passed to :class:`~sb3_goalgan.goalgan.gan.GoalGAN` (noise_dim, hidden sizes, a, b, c,
-        lr, batch_size)
     :param adapter_kwargs: passed to the label env's adapter (e.g. a fixed start)
-    :param success_model_kwargs: passed to :class:`~sb3_goalgan.goalgan.success_model.KernelSuccessModel`
-        (``bandwidth``, a number or ``"cv"``, ``max_records``, ``prior_weight``, ``prior_mean``, ``min_support``).
-        The model is trained on every finished training episode (and labelling rollout) whatever the label source;
-        where labelling rollouts run, its predictions are scored against them (``curriculum/success_model_brier``);
-        the width in use is logged as ``curriculum/success_model_bandwidth``
-    :param critic_calibration_records: ``label_source="critic"``: the most recent episode outcomes (of the success
-        model's window) the critic's values are calibrated on
-    :param stall_patience: after this many consecutive outer iterations with a GOID share below
-        ``stall_threshold``, the next set is drawn from ``stall_candidates`` x as many candidates (the method's
-        goals and buffer goals plus Gaussian noise of ``stall_noise_std``), kept where the success model rates them
-        GOID: rejection sampling on the model, not on rollouts. Without it, a curriculum whose goals all became too
-        easy stops training the GAN (no positives, Eq. 4) and idles. 0 (default): off. Only for methods that follow
-        the policy's frontier (the GAN ones)
-    :param stall_threshold: GOID share below which an outer iteration counts as stalled
-    :param stall_noise_std: std of the stall candidates' noise, in units of ``goal_noise_scale`` (wider than
-        ``goal_noise_std``: it must reach past the frontier the GAN no longer follows)
-    :param stall_candidates: candidates per goal of a stalled iteration's set
-    :param replay_old_fraction: share of every goal set replayed from old goals, every labelled goal that was GOID
-        or too easy (de-duplicated by ``coll_eps``), as the original rllab-curriculum code replays old goals: the
-        policy keeps practising what it has mastered, so coverage does not fall after its peak. 0 (default): off
-    :param frontier_patience: after this many consecutive outer iterations in which the goal buffer (every GOID
-        goal found so far) reached no new cell of a ``frontier_grid`` per dimension lattice over the goal box, a share
-        ``frontier_fraction`` of every set is drawn (until it reaches a new cell; never once every cell holds one)
-        from ``stall_candidates`` x as many candidates around the buffer's sparse rim (its goals farthest from
-        their 5th nearest neighbour) plus noise of
-        ``stall_noise_std``, kept where the success model rates them GOID (never-tried places get its prior, GOID),
-        those in cells no buffer goal reached first. It covers what the stall rule cannot see: a GAN whose goals stay
-        GOID but stop spreading, so that a region of the goal space is never proposed. 0 (default): off. Only for
-        methods that follow the frontier; meant for low-dimensional goal spaces (a fine lattice in many dimensions
-        gives every new goal a cell of its own)
-    :param frontier_fraction: share of a pushed set's goals (after the replayed old ones) drawn at the frontier
-    :param frontier_grid: cells per dimension of the lattice that measures how far the goal buffer reaches
-    :param frontier_give_up: stop pushing once this many pushed iterations have gone by without the reach growing,
-        until it grows again. In a maze the lattice also counts wall cells, so a reach can stop one cell short
-        of saturation and the push would then take its share of every set for the rest of the run (measured on the
-        multi-path maze: 99 of 100 cells, pushed at every iteration from 243k of 300k). 0 (default): never give up
-    :param out_of_bounds: how noisy goals past the goal box are brought back: ``"clip"`` (default, the original
-        code's: onto the box's faces, where in a maze they sit on a wall) or ``"reflect"`` (mirrored back inside)
-    :param seed: seeds the GAN, the buffer and the goal sampling
+    :param seed: seeds the GAN, the buffers and the goal sampling
     :param verbose: 1 prints one line per outer iteration
     """
 
     def __init__(
         self,
-        method: str = "goalgan",
-        n_goals: int = 300,
-        steps_per_iteration: int = 10_000,
-        r_min: float = 0.1,
-        r_max: float = 0.9,
-        n_rollouts: int = 3,
-        label_source: str = "rollouts",
-        gan_iterations: int = 200,
-        init_gan_iterations: int = 500,
-        init_episodes: int = 10,
-        buffer_fraction: float = 1.0 / 3.0,
-        coll_eps: float = 0.3,
-        goal_noise_std: float = 0.1,
-        goal_noise_scale: str = "bounds",
-        oracle_max_batches: int = 5,
-        mega_n_candidates: int = 500,
-        mega_kde_samples: int = 10_000,
-        mega_bandwidth: float = 0.1,
-        mega_value_cutoff: float | None = None,
-        mega_value_quantile: float = 0.25,
-        success_model_kwargs: dict[str, Any] | None = None,
-        critic_calibration_records: int = 2000,
-        stall_patience: int = 0,
-        stall_threshold: float = 0.1,
-        stall_noise_std: float = 0.3,
-        stall_candidates: int = 10,
-        replay_old_fraction: float = 0.0,
-        frontier_patience: int = 0,
-        frontier_fraction: float = 0.5,
-        frontier_grid: int = 10,
-        frontier_give_up: int = 0,
-        out_of_bounds: str = "clip",
-        label_env: gym.Env | str | None = None,
-        label_deterministic: bool = False,
+        method: PartSpec = "goalgan",
+        labeler: PartSpec | None = None,
+        guards: Sequence[PartSpec] | None = None,
+        preset: str = AUTO,
+        n_goals: int | None = None,
+        steps_per_iteration: int | None = None,
+        goid_range: tuple[float, float] = (0.1, 0.9),
         gan_kwargs: dict[str, Any] | None = None,
+        label_env: gym.Env | str | None = None,
         adapter_kwargs: dict[str, Any] | None = None,
         seed: int | None = None,
         verbose: int = 0,
     ):
         super().__init__(verbose)
-        method_class = sampler_class(method)  # ValueError for an unknown method
-        if label_source not in LABEL_SOURCES:
-            raise ValueError(f"unknown label_source {label_source!r}; choose one of {LABEL_SOURCES}")
-        if goal_noise_scale not in GOAL_NOISE_SCALES:
-            raise ValueError(f"unknown goal_noise_scale {goal_noise_scale!r}; choose one of {GOAL_NOISE_SCALES}")
+        # Every argument is checked here, before any training step: the parts' specs are built once now (unknown
+        # names and keyword arguments, bad values), and again from the preset when the callback is attached.
+        method_name, _ = parse_spec(make_sampler(method), "method")
+        if labeler is not None:
+            make_labeler(labeler)
+        if guards is not None:
+            make_guards(list(guards) if isinstance(guards, tuple) else guards)
+        self.preset = check_preset(preset)
+        for name, value in (("n_goals", n_goals), ("steps_per_iteration", steps_per_iteration)):
+            if value is not None and (not isinstance(value, (int, np.integer)) or isinstance(value, bool)
+                                      or value < 1):
+                raise ValueError(f"GoalGANCallback: {name} must be an integer >= 1, got {value!r}")
+        try:
+            r_min, r_max = (float(v) for v in goid_range)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"GoalGANCallback: goid_range must be (R_min, R_max), got {goid_range!r}") from exc
         check_success_bounds(r_min, r_max)
-        if label_source in ("rollouts", "both") and n_rollouts < 1 and method_class.uses_labels:
-            raise ValueError(f"label_source={label_source!r} needs n_rollouts >= 1")
-        if not 0.0 <= buffer_fraction < 1.0:
-            raise ValueError(f"buffer_fraction must be in [0, 1), got {buffer_fraction}")
-        if not 0.0 <= replay_old_fraction < 1.0:
-            raise ValueError(f"replay_old_fraction must be in [0, 1), got {replay_old_fraction}")
-        if stall_patience < 0 or stall_candidates < 1 or stall_noise_std < 0:
-            raise ValueError("need stall_patience >= 0, stall_candidates >= 1 and stall_noise_std >= 0")
-        if frontier_patience < 0 or frontier_grid < 1 or not 0.0 < frontier_fraction <= 1.0:
-            raise ValueError("need frontier_patience >= 0, frontier_grid >= 1 and 0 < frontier_fraction <= 1, got "
-                             f"{frontier_patience}, {frontier_grid} and {frontier_fraction}")
-        if frontier_give_up < 0:
-            raise ValueError(f"frontier_give_up must be >= 0, got {frontier_give_up}")
-        if out_of_bounds not in OUT_OF_BOUNDS:
-            raise ValueError(f"unknown out_of_bounds {out_of_bounds!r}; choose one of {OUT_OF_BOUNDS}")
-        if critic_calibration_records < 1:
-            raise ValueError(f"critic_calibration_records must be >= 1, got {critic_calibration_records}")
-        if n_goals < 1 or steps_per_iteration < 1:
-            raise ValueError("n_goals and steps_per_iteration must be >= 1")
-        self.method = method
-        self.n_goals = n_goals
-        self.steps_per_iteration = steps_per_iteration
+        self._explicit: dict[str, Any] = dict(method=method, labeler=labeler, guards=None if guards is None else
+                                              list(guards), n_goals=n_goals, steps_per_iteration=steps_per_iteration,
+                                              gan_kwargs=check_gan_kwargs(gan_kwargs) if gan_kwargs is not None
+                                              else None)
+        self.method = method_name
         self.r_min, self.r_max = r_min, r_max
-        self.n_rollouts = n_rollouts
-        self.label_source = label_source
-        self.gan_iterations = gan_iterations
-        self.init_gan_iterations = init_gan_iterations
-        self.init_episodes = init_episodes
-        self.buffer_fraction = buffer_fraction
-        self.coll_eps = coll_eps
-        self.goal_noise_std = goal_noise_std
-        self.goal_noise_scale = goal_noise_scale
-        self.oracle_max_batches = oracle_max_batches
-        self.mega_n_candidates = mega_n_candidates
-        self.mega_kde_samples = mega_kde_samples
-        self.mega_bandwidth = mega_bandwidth
-        self.mega_value_cutoff = mega_value_cutoff
-        self.mega_value_quantile = mega_value_quantile
-        self.success_model_kwargs = success_model_kwargs or {}
-        self.critic_calibration_records = critic_calibration_records
-        self.stall_patience = stall_patience
-        self.stall_threshold = stall_threshold
-        self.stall_noise_std = stall_noise_std
-        self.stall_candidates = stall_candidates
-        self.replay_old_fraction = replay_old_fraction
-        self.frontier_patience = frontier_patience
-        self.frontier_fraction = frontier_fraction
-        self.frontier_grid = frontier_grid
-        self.frontier_give_up = frontier_give_up
-        self.out_of_bounds = out_of_bounds
-        self.label_deterministic = label_deterministic
-        self.gan_kwargs = gan_kwargs or {}
         self.adapter_kwargs = adapter_kwargs or {}
-        self.seed = seed
         self._label_env_arg = label_env
+        if label_env is not None and not isinstance(label_env, (gym.Env, str)):
+            raise TypeError(f"GoalGANCallback: label_env must be a gym env, an env id or None, got {label_env!r}")
 
-        self.rng = np.random.default_rng(seed)
-        self.gan: GoalGAN | None = None
-        self.buffer: GoalBuffer | None = None
-        #: Old GOID / too-easy goals replayed against forgetting (``replay_old_fraction``).
-        self.old_goals: GoalBuffer | None = None
-        self.success_model: KernelSuccessModel | None = None
-        #: ``label_source="critic"``: critic value -> success probability, refitted every outer iteration.
-        self.critic_calibration = PlattCalibration()
-        self.sampler: GoalSampler = make_sampler(method, self)
-        method_class.check_kwargs(self)
-        self.stall_count = 0  # consecutive outer iterations with a GOID share below stall_threshold
-        self._stall_stats: dict[str, float] = {}
-        self.frontier_reach = 0  # most lattice cells the goal buffer has reached (frontier_patience)
-        self.frontier_count = 0  # consecutive outer iterations in which that reach did not grow
-        self.frontier_pushes = 0  # pushed iterations since the reach last grew (frontier_give_up)
-        self._success_model_stats: dict[str, float] = {}
+        self.context = CurriculumContext(rng=np.random.default_rng(seed), seed=seed, n_goals=0, r_min=r_min,
+                                         r_max=r_max, gan_kwargs={}, verbose=verbose, record=self._record,
+                                         rollout_success=self._rollout_success, achieved_goals=self._achieved_goals,
+                                         goal_values=self.goal_values, check_gan_losses=self._check_gan_losses)
+        #: The preset the settings came from (the learner family's once attached, with ``preset="auto"``).
+        self.preset_name: str | None = None if self.preset == AUTO else self.preset
+        self._configure(self.preset_name)
+
         self.label_env: GoalCurriculumWrapper | None = None
         self.goals: np.ndarray | None = None
-        self.iteration = 0
         self.curriculum_env_steps = 0  # labelling, initialisation and oracle rollouts
         self.curriculum_seconds = 0.0  # wall time spent in labelling and GAN training
         #: One entry per outer iteration: total env steps and the shares of GOID / too easy / too hard goals.
         self.label_history: list[dict[str, float]] = []
         self._last_iteration_step = 0
         self._pending_state: dict[str, Any] | None = None
+        self._pending_path = ""
         # Episode outcomes taken from the envs by state_dict() before the outer iteration that labels them.
         self._carried_records: list[dict[str, np.ndarray]] = []
         self.last_labels: np.ndarray | None = None  # difficulty labels of the last labelled set (for plots)
@@ -314,6 +216,92 @@ class GoalGANCallback(BaseCallback):
         self._warned: set[str] = set()  # which of the once-per-run warnings were given
         # Observers of the outer iterations (add_iteration_listener); not part of state_dict().
         self._iteration_listeners: list[IterationListener] = []
+
+    # -- configuration -----------------------------------------------------------------------------------------
+    def _configure(self, preset: str | None) -> None:
+        """Build the parts from ``preset``'s settings (None: the classes' defaults) with the explicit arguments on
+        top, and put them into the context."""
+        explicit = self._explicit
+        if preset is None:
+            base: dict[str, Any] = {"n_goals": None, "steps_per_iteration": None, "method": self.method,
+                                    "labeler": "episodes", "guards": [], "gan_kwargs": {}}
+        else:
+            base = preset_settings(preset, self.method)
+        method = merge_spec(base["method"], explicit["method"], "method")
+        labeler = merge_spec(base["labeler"], explicit["labeler"], "labeler")
+        guards = base["guards"] if explicit["guards"] is None else explicit["guards"]
+        gan_kwargs = {**base["gan_kwargs"], **(explicit["gan_kwargs"] or {})}
+        self.n_goals: int | None = explicit["n_goals"] or base["n_goals"]
+        self.steps_per_iteration: int | None = explicit["steps_per_iteration"] or base["steps_per_iteration"]
+        self.sampler: GoalSampler = make_sampler(method)
+        self.labeler: Labeler = make_labeler(labeler)
+        self.guards: list[Guard] = make_guards(list(guards))
+        self.gan_kwargs = check_gan_kwargs(gan_kwargs)
+        if self.n_goals is not None:
+            self.sampler.check(self.n_goals)
+        ctx = self.context
+        ctx.n_goals = self.n_goals or 0
+        ctx.gan_kwargs = self.gan_kwargs
+        ctx.sampler, ctx.labeler = self.sampler, self.labeler
+        for part in (self.sampler, self.labeler, *self.guards):
+            part.attach(ctx)
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The resolved settings: ``preset``, ``n_goals``, ``steps_per_iteration``, ``method``, ``labeler``,
+        ``guards`` (specs as dicts) and ``gan_kwargs``, as logged and saved."""
+        return {"preset": self.preset_name, "n_goals": self.n_goals, "steps_per_iteration": self.steps_per_iteration,
+                "method": self.sampler.config(), "labeler": self.labeler.config(),
+                "guards": [g.config() for g in self.guards], "gan_kwargs": dict(self.gan_kwargs),
+                "goid_range": [self.r_min, self.r_max]}
+
+    def guard(self, name: str) -> Guard | None:
+        """The guard named ``name`` in use, or None."""
+        return next((g for g in self.guards if g.name == name), None)
+
+    # The shared pieces live in the context (the parts read them there); the callback's names for them.
+    @property
+    def rng(self) -> np.random.Generator:
+        return self.context.rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        self.context.rng = value
+
+    @property
+    def seed(self) -> int | None:
+        return self.context.seed
+
+    @seed.setter
+    def seed(self, value: int | None) -> None:
+        self.context.seed = value
+
+    @property
+    def iteration(self) -> int:
+        return self.context.iteration
+
+    @iteration.setter
+    def iteration(self, value: int) -> None:
+        self.context.iteration = int(value)
+
+    @property
+    def gan(self) -> GoalGAN | None:
+        return self.context.gan
+
+    @property
+    def buffer(self) -> GoalBuffer | None:
+        return self.context.buffer
+
+    @property
+    def adapter(self) -> Any:
+        return self.context.adapter
+
+    @property
+    def success_model(self) -> KernelSuccessModel | None:
+        return self.labeler.success_model
+
+    def _record(self, key: str, value: Any) -> None:
+        self.logger.record(key, value)
 
     # -- observers --------------------------------------------------------------------------------------------
     def add_iteration_listener(self, listener: IterationListener) -> IterationListener:
@@ -373,24 +361,35 @@ class GoalGANCallback(BaseCallback):
                 f"(e.g. make_vec_env(..., wrapper_class=GoalCurriculumWrapper)): training env indices {missing} "
                 f"of {len(wrapped)} are not"
             )
+        ctx = self.context
         # learn() may be called several times (chunked training, resumed runs): set up once.
-        if self.label_env is None:
+        first = self.label_env is None
+        if first:
+            if self.preset == AUTO:
+                self.preset_name = learner_family(self.model)
+                self._configure(self.preset_name)
+            if self._pending_state is not None:
+                self._check_compatible(self._pending_state, self._pending_path)
             self.label_env = self._make_label_env()
             if self.seed is not None:
                 self.label_env.reset(seed=self.seed)
-        adapter = self.adapter = self.label_env.adapter
-        if self._uses_critic_labels and not has_critic(self.model):
-            raise ValueError(f"label_source='critic' needs a learner with a critic (policy.critic or "
-                             f"policy.predict_values); {type(self.model).__name__} has neither")
+            if self.verbose or self.preset == AUTO:
+                line = f"[GoalGAN] {self.method}, preset {self.preset_name}: {format_settings(self.settings)}"
+                if self.verbose:
+                    print(line)
+                self.logger.log(line)
+        ctx.model = self.model
+        ctx.rng = self.rng
+        adapter = ctx.adapter = self.label_env.adapter
+        assert self.n_goals is not None
+        if ctx.buffer is None:
+            ctx.buffer = GoalBuffer(adapter.goal_dim, coll_eps=self.sampler.coll_eps, seed=self.seed)
+        self.labeler.setup(active=self.sampler.uses_labels)
         self.sampler.setup()
-        if self.buffer is None:
-            self.buffer = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
-        if self.old_goals is None:
-            self.old_goals = GoalBuffer(adapter.goal_dim, coll_eps=self.coll_eps, seed=self.seed)
-        if self.success_model is None:
-            self.success_model = KernelSuccessModel(adapter.goal_low, adapter.goal_high, **self.success_model_kwargs)
+        for guard in self.guards:
+            guard.setup()
         if self._pending_state is not None:
-            self._apply_state(self._pending_state)
+            self._apply_state(self._pending_state, self._pending_path)
             self._pending_state = None
         if self.sampler.reward_type is not None:
             # The baseline's reward (uniform_l2); other methods keep the reward the wrappers were built with.
@@ -414,17 +413,22 @@ class GoalGANCallback(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         # At a rollout's end the learner is between collection and update: a safe point for new goals.
+        assert self.steps_per_iteration is not None
         if self.num_timesteps - self._last_iteration_step >= self.steps_per_iteration:
             self._last_iteration_step = self.num_timesteps
             self.outer_iteration()
 
+    def _active_guards(self) -> list[Guard]:
+        """The guards that act with this method (stall and frontier only with the GAN-based ones)."""
+        return [g for g in self.guards if self.sampler.follows_frontier or not g.frontier_only]
+
     def outer_iteration(self) -> None:
-        """Label the current goals, train the GAN, sample and push the next goal set."""
+        """Label the current goals, let the method learn from them, sample and push the next goal set."""
         assert self.goals is not None and self.buffer is not None
         start = time.perf_counter()
         records = self._carried_records + self.training_env.env_method("pop_episode_records")
         self._carried_records = []
-        success = self._estimate_success(self.goals, records)
+        success = self.labeler.estimate(self.goals, records)
         attempted = ~np.isnan(success)
         goals, success = self.goals[attempted], success[attempted]
         self.last_labelled_goals = goals
@@ -433,29 +437,13 @@ class GoalGANCallback(BaseCallback):
         goid_fraction = float(labels.mean()) if len(labels) else 0.0
 
         losses = self.sampler.update(goals, self.last_labels)
-        if self.replay_old_fraction > 0 and len(goals):
-            assert self.old_goals is not None
-            self.old_goals.add(goals[self.last_labels != TOO_HARD])
-        stalled = False
-        if self.stall_patience > 0 and self.sampler.follows_frontier:
-            self.stall_count = self.stall_count + 1 if goid_fraction < self.stall_threshold else 0
-            stalled = self.stall_count >= self.stall_patience
-        pushed = False
-        if self.frontier_patience > 0 and self.sampler.follows_frontier:
-            reach = touched_cells(self.buffer.goals, self.adapter.goal_low, self.adapter.goal_high, self.frontier_grid)
-            grew = reach > self.frontier_reach
-            self.frontier_count = 0 if grew else self.frontier_count + 1
-            self.frontier_pushes = 0 if grew else self.frontier_pushes
-            self.frontier_reach = max(self.frontier_reach, reach)
-            # Once every lattice cell holds a buffer goal there is nothing left to reach (in a maze, wall cells
-            # included): pushing on would replace half of every set for good. frontier_give_up covers a reach that
-            # stops short of that (cells no goal can be in).
-            saturated = reach >= self.frontier_grid ** self.adapter.goal_dim
-            gave_up = 0 < self.frontier_give_up <= self.frontier_pushes
-            pushed = (self.frontier_count >= self.frontier_patience and not stalled and not saturated
-                      and not gave_up and len(self.buffer) > 0)
-            self.frontier_pushes += int(pushed)
-        self.goals = self._next_goals(stalled=stalled, frontier=pushed)
+        guards = self._active_guards()
+        for guard in guards:
+            guard.observe(goals, self.last_labels, goid_fraction)
+        plan = GoalPlan(self.n_goals or 0)
+        for guard in guards:
+            guard.plan(plan)
+        self.goals = self._next_goals(plan)
         self._push_goals()
         self.iteration += 1
         self.curriculum_seconds += time.perf_counter() - start
@@ -472,13 +460,16 @@ class GoalGANCallback(BaseCallback):
         self.logger.record("curriculum/attempted_fraction", len(goals) / max(len(attempted), 1))
         entry = dict(env_steps=self.total_env_steps, goid=goid_fraction, too_easy=too_easy, too_hard=too_hard,
                      n_labelled=len(labels))
-        if (self.label_source in ("predictor", "critic") or self.stall_patience > 0 or self.replay_old_fraction > 0
-                or self.frontier_patience > 0):
-            # Opt-in features only, so that default runs keep the summaries they had.
-            entry.update({k: v for k, v in self._success_model_stats.items() if np.isfinite(v)})
-            entry.update(self._stall_stats)
+        guard_stats: dict[str, float] = {}
+        for guard in guards:
+            guard_stats.update(guard.stats)
+        labeler_stats = self.labeler.stats
+        if (self.labeler.detailed_history and self.sampler.uses_labels) or guards:
+            # Model labels and guards only, so that the other runs keep the summaries they had.
+            entry.update({k: v for k, v in labeler_stats.items() if np.isfinite(v)})
+            entry.update(guard_stats)
         self.label_history.append(entry)
-        for key, value in {**self._success_model_stats, **self._stall_stats}.items():
+        for key, value in {**labeler_stats, **guard_stats}.items():
             self.logger.record(f"curriculum/{key}", value)
         self.logger.record("curriculum/n_goals", len(self.goals))
         self.logger.record("curriculum/n_labelled", len(labels))
@@ -499,120 +490,40 @@ class GoalGANCallback(BaseCallback):
         """Learner env steps plus the curriculum's own rollouts: the budget the paper's curves count."""
         return int(self.num_timesteps + self.curriculum_env_steps)
 
+    def _next_goals(self, plan: GoalPlan | None = None) -> np.ndarray:
+        """The next goal set as ``plan`` says (no plan: the method's goals alone): the method's goals, or a guard's
+        instead (a stalled set), then the guards' shares of the main set (the frontier), then their tail (old
+        goals replayed)."""
+        plan = plan or GoalPlan(self.n_goals or 0)
+        if plan.takeover is not None:
+            main = plan.takeover.propose(plan.n_main)
+        else:
+            n_shared = sum(k for _, k in plan.shares)
+            parts = [self.sampler.sample(plan.n_main - n_shared)] + [g.propose(k) for g, k in plan.shares]
+            main = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        tail = [g.propose(k) for g, k in plan.tail]
+        if not tail:
+            return main
+        return np.concatenate([main, *tail]).astype(np.float32)
+
     # -- pieces ------------------------------------------------------------------------------------------------
-    def _rollout_success(self, goals: np.ndarray) -> np.ndarray:
+    def _rollout_success(self, goals: np.ndarray, n_rollouts: int, deterministic: bool) -> np.ndarray:
+        """Success rate per goal over ``n_rollouts`` rollouts each in the label env (env steps counted)."""
         assert self.label_env is not None
         # The wrapper's own goal bookkeeping (and terminate-on-success) must not interfere: roll out the inner env.
         result = evaluate_coverage(
             self.model,
             self.label_env.env,
             goals=goals,
-            n_rollouts=self.n_rollouts,
-            deterministic=self.label_deterministic,
+            n_rollouts=n_rollouts,
+            deterministic=deterministic,
             seed=int(self.rng.integers(2**31)),
             require_feasible=False,  # a curriculum's goals may all be infeasible (early, or the uniform baseline)
         )
         self.curriculum_env_steps += int(result.env_steps)
         return np.asarray(result.per_goal, dtype=np.float64)
 
-    def _estimate_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
-        """Success rate per goal (NaN where nothing is known), pooled over the chosen label sources.
-
-        Every episode outcome trains the success model first; where labelling rollouts run, the model's predictions
-        for the labelled goals are scored against them (Brier score) before they are added to it.
-        """
-        assert self.success_model is not None
-        n = len(goals)
-        wins = np.zeros(n)
-        tries = np.zeros(n)
-        if records:
-            self.success_model.add(np.concatenate([r["goal"] for r in records]),
-                                   np.concatenate([r["success"] for r in records]))
-        label_source = self.label_source if self.sampler.uses_labels else "episodes"
-        predicted = self.success_model.predict(goals) if n else np.zeros(0)
-        self._success_model_stats = {
-            "success_model_mean": float(predicted.mean()) if n else float("nan"),
-            "success_model_records": float(len(self.success_model)),
-            "success_model_bandwidth": self.success_model.current_bandwidth,
-        }
-        if label_source == "predictor":
-            return self.success_model.estimate(goals)
-        if label_source == "critic":
-            return self._critic_success(goals, records)
-        if label_source in ("episodes", "both"):
-            ids = np.concatenate([r["goal_id"] for r in records]) if records else np.zeros(0, np.int64)
-            ok = np.concatenate([r["success"] for r in records]) if records else np.zeros(0, bool)
-            valid = (ids >= 0) & (ids < n)
-            rate, counts = success_per_goal(ids[valid], ok[valid], n)
-            wins += np.nan_to_num(rate) * counts
-            tries += counts
-        if label_source in ("rollouts", "both"):
-            observed = self._rollout_success(goals)
-            self._success_model_stats["success_model_brier"] = brier_score(predicted, observed)
-            self._success_model_stats["success_model_observed_mean"] = float(observed.mean()) if n else float("nan")
-            self.success_model.add(goals, observed, self.n_rollouts)
-            wins += observed * self.n_rollouts
-            tries += self.n_rollouts
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(tries > 0, wins / np.maximum(tries, 1), np.nan)
-
-    @property
-    def _uses_critic_labels(self) -> bool:
-        return self.label_source == "critic" and self.sampler.uses_labels
-
-    def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
-        """The learner's critic value of pursuing each goal from a start state of the label env (a reset, no env
-        step): :func:`~sb3_goalgan.goalgan.critic_labels.start_state_values`; None for a learner without a critic."""
-        assert self.label_env is not None
-        if not has_critic(self.model):
-            return None
-        return start_state_values(self.model, self.label_env.env, goals, seed=int(self.rng.integers(2**31)))
-
-    def _predict_success(self, goals: np.ndarray) -> np.ndarray:
-        """Estimated success per goal by the label source's model: the calibrated critic (``"critic"``) or the
-        kernel success model (every other source)."""
-        if self._uses_critic_labels:
-            return self.critic_calibration.predict(self.goal_values(goals)) if len(goals) else np.zeros(0)
-        assert self.success_model is not None
-        return self.success_model.predict(goals)
-
-    def _critic_success(self, goals: np.ndarray, records: list[dict[str, np.ndarray]]) -> np.ndarray:
-        """``label_source="critic"``: refit the calibration on the recent outcomes with the current critic and rate
-        ``goals`` by it.
-
-        Two out-of-sample scores on the episodes that just finished: ``curriculum/critic_brier``, the last
-        iteration's fit (with the current critic: it includes the critic's drift since), and
-        ``curriculum/critic_brier_held_out``, a fit on the earlier outcomes only, with the current critic, which is
-        how good the labels are on goals the fit has not seen.
-        """
-        assert self.success_model is not None
-        stats = self._success_model_stats
-        new_goals = np.concatenate([r["goal"] for r in records]) if records else np.zeros((0, self.adapter.goal_dim))
-        observed = np.concatenate([r["success"] for r in records]).astype(np.float64) if records else np.zeros(0)
-        past, outcomes, attempts = self.success_model.records()
-        recent = slice(max(0, len(outcomes) - self.critic_calibration_records), None)
-        past, outcomes, attempts = past[recent], outcomes[recent], attempts[recent]
-        # One critic pass from one start state for all three goal sets, so that the scores, the fit and the labels
-        # all use the same s0 (each reset of the label env draws its own start).
-        every_goal = np.concatenate([new_goals, past, goals]).astype(np.float64)
-        all_values = self.goal_values(every_goal) if len(every_goal) else np.zeros(0)
-        new_values, values, goal_values = np.split(all_values, [len(new_goals), len(new_goals) + len(past)])
-        if len(observed) and self.critic_calibration.n_fitted:
-            before = self.critic_calibration.predict(new_values)
-            stats.update(critic_brier=brier_score(before, observed), critic_observed_mean=float(observed.mean()),
-                         critic_predicted_mean=float(before.mean()))
-        if len(outcomes):
-            n_new = min(len(observed), len(outcomes))  # the newest records are these episodes (add appends)
-            if 0 < n_new < len(outcomes):
-                held_out = PlattCalibration().fit(values[:-n_new], outcomes[:-n_new], attempts[:-n_new])
-                stats["critic_brier_held_out"] = brier_score(held_out.predict(values[-n_new:]), outcomes[-n_new:])
-            self.critic_calibration.fit(values, outcomes, attempts)
-        predicted = self.critic_calibration.predict(goal_values) if len(goals) else np.zeros(0)
-        stats.update(critic_slope=self.critic_calibration.slope, critic_records=float(self.critic_calibration.n_fitted),
-                     success_model_mean=float(predicted.mean()) if len(goals) else float("nan"))
-        return predicted
-
-    def _achieved_goals_of_current_policy(self, n_episodes: int) -> np.ndarray:
+    def _achieved_goals(self, n_episodes: int) -> np.ndarray:
         """Every achieved goal along ``n_episodes`` rollouts of the current policy towards the env's goals."""
         assert self.label_env is not None
         env = self.label_env
@@ -631,89 +542,28 @@ class GoalGANCallback(BaseCallback):
         env.pop_episode_records()
         return np.stack(achieved)
 
-    def _next_goals(self, stalled: bool = False, frontier: bool = False) -> np.ndarray:
-        """The next goal set: the method's goals (or, ``stalled``, goals rejection-sampled on the success model; or,
-        ``frontier``, a share of them pushed out from the goal buffer's rim) and a share ``replay_old_fraction`` of
-        old goals."""
-        assert self.old_goals is not None
-        n_old = int(round(self.replay_old_fraction * self.n_goals)) if len(self.old_goals) else 0
-        n_main = self.n_goals - n_old
-        n_front = min(n_main, max(1, int(round(self.frontier_fraction * n_main)))) if frontier else 0
-        self._stall_stats = {}
-        if stalled:
-            main = self._stall_goals(n_main)
-        elif n_front:
-            main = np.concatenate([self.sampler.sample(n_main - n_front), self._frontier_goals(n_front)])
-        else:
-            main = self.sampler.sample(n_main)
-        if self.stall_patience > 0:
-            self._stall_stats.update(stall_action=float(stalled), stall_count=float(self.stall_count))
-        if self.frontier_patience > 0:
-            self._stall_stats.update(frontier_action=float(n_front), frontier_count=float(self.frontier_count),
-                                     frontier_reach=float(self.frontier_reach))
-            if self.frontier_give_up > 0:  # opt-in: default runs keep the summaries they had
-                self._stall_stats["frontier_pushes"] = float(self.frontier_pushes)
-        if self.replay_old_fraction > 0:
-            self._stall_stats["replayed_old"] = float(n_old)
-        if n_old == 0:
-            return main
-        return np.concatenate([main, self.old_goals.sample(n_old)]).astype(np.float32)
-
-    def _stall_goals(self, n: int) -> np.ndarray:
-        """``n`` goals for a stalled curriculum: of ``stall_candidates * n`` candidates (the method's goals and
-        goal-buffer goals, plus noise of ``stall_noise_std``), those the success model rates GOID, in random order;
-        if too few, the candidates whose predicted success is closest to the middle of [r_min, r_max].
-
-        Candidates far from every attempted goal get the model's prior (0.5, GOID), so the frontier just past the
-        mastered region, where the policy was never sent, is what a stalled set is made of."""
-        candidates = self.sampler.candidates(self.stall_candidates * n, self.stall_noise_std)
-        candidates = candidates[np.isfinite(candidates).all(axis=1)]  # a diverged GAN's NaN goals
-        if len(candidates) == 0:
-            return self.sampler.sample(n)
-        goals, goid_share = self._model_goid_goals(candidates, n)
-        # Logged as curriculum/stall_model_goid_fraction: how much of the candidates' space the model rates GOID.
-        self._stall_stats["stall_model_goid_fraction"] = goid_share
-        return goals
-
-    def _frontier_goals(self, n: int) -> np.ndarray:
-        """``n`` goals pushed outward from a goal buffer that stopped spreading (``frontier_patience``): of
-        ``stall_candidates * n`` candidates around the buffer's sparse rim (:func:`~sb3_goalgan.goalgan.frontier.
-        outermost`) plus noise of ``stall_noise_std`` goal-box half-widths, those the success model rates GOID,
-        the ones in lattice cells no buffer goal has reached first."""
-        assert self.buffer is not None
-        low, high = self.adapter.goal_low, self.adapter.goal_high
-        rim = outermost(self.buffer.goals, low, high)
-        candidates = rim[self.rng.integers(len(rim), size=self.stall_candidates * n)]
-        candidates = self.sampler.into_box(self.sampler.perturbed(candidates, self.stall_noise_std))
-        known = {tuple(c) for c in lattice_cells(self.buffer.goals, low, high, self.frontier_grid)}
-        novel = np.array([tuple(c) not in known for c in lattice_cells(candidates, low, high, self.frontier_grid)])
-        goals, goid_share = self._model_goid_goals(candidates, n, prefer=novel)
-        self._stall_stats["frontier_model_goid_fraction"] = goid_share
-        self._stall_stats["frontier_novel_fraction"] = float(novel.mean())
-        return goals
-
-    def _model_goid_goals(self, candidates: np.ndarray, n: int,
-                          prefer: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        """``n`` of ``candidates`` by the success model: those it rates GOID in random order (the ``prefer``-red
-        ones first), then the others by how close their predicted success is to the middle of [r_min, r_max].
-
-        :return: the goals and the share of candidates the model rates GOID
-        """
-        p = self._predict_success(candidates)
-        is_goid = (p >= self.r_min) & (p <= self.r_max)
-        order = self.rng.permutation(np.flatnonzero(is_goid))
-        if prefer is not None:
-            order = order[np.argsort(~prefer[order], kind="stable")]
-        if len(order) < n:
-            rest = np.flatnonzero(~is_goid)
-            rest = rest[np.argsort(np.abs(p[rest] - 0.5 * (self.r_min + self.r_max)), kind="stable")]
-            order = np.concatenate([order, rest])
-        return candidates[order[:n]].astype(np.float32), float(is_goid.mean())
+    def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
+        """The learner's critic value of pursuing each goal from a start state of the label env (a reset, no env
+        step): :func:`~sb3_goalgan.goalgan.critic_labels.start_state_values`; None for a learner without a critic."""
+        assert self.label_env is not None
+        if not has_critic(self.model):
+            return None
+        return start_state_values(self.model, self.label_env.env, goals, seed=int(self.rng.integers(2**31)))
 
     def _push_goals(self) -> None:
         assert self.goals is not None
         self.goals = self._finite_goals(self.goals)
+        self._log_infeasible(self.goals)
         self.training_env.env_method("set_goals", self.goals)
+
+    def _log_infeasible(self, goals: np.ndarray) -> None:
+        """Log ``curriculum/infeasible_fraction``: the share of the pushed goals outside the feasible set (inside a
+        maze's walls, off the point mass's slab), where the goal adapter can tell."""
+        try:
+            feasible = np.asarray(self.adapter.is_feasible(goals), dtype=bool)
+        except NotImplementedError:
+            return
+        self.logger.record("curriculum/infeasible_fraction", float(1.0 - feasible.mean()) if len(goals) else 0.0)
 
     def _warn_once(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -761,18 +611,24 @@ class GoalGANCallback(BaseCallback):
 
     # -- persistence --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
-        """Everything a resumed run needs to continue the same curriculum.
+        """Everything a resumed run needs to continue the same curriculum, as tensors and plain containers (what
+        ``torch.load(weights_only=True)`` reads without running code).
 
         That includes the outer-iteration clock and, during training, the outcomes of the episodes finished since
         the last outer iteration (read from the envs, which keep them until that iteration labels them), so that a
         run resumed from a checkpoint saved mid-iteration labels its goals from the same episodes. Reading changes
-        nothing: saving twice, or saving and going on, labels each episode once.
+        nothing: saving twice, or saving and going on, labels each episode once. The resolved settings and the goal
+        dimension are saved too, so that :meth:`load` can say what does not fit.
         """
         records = list(self._carried_records)
         if getattr(self, "model", None) is not None and self.model.get_env() is not None and self.goals is not None:
             records += self.training_env.env_method("episode_records")
-        return {
+        adapter = self.context.adapter
+        return _to_saved({
             "method": self.method,
+            "preset": self.preset_name,
+            "settings": self.settings,
+            "goal_dim": None if adapter is None else adapter.goal_dim,
             "gan": None if self.gan is None else self.gan.state_dict(),
             "buffer": None if self.buffer is None else self.buffer.state_dict(),
             "goals": self.goals,
@@ -784,54 +640,94 @@ class GoalGANCallback(BaseCallback):
             "last_iteration_step": self._last_iteration_step,
             "episode_records": records,
             "sampler": self.sampler.state_dict(),
-            "success_model": None if self.success_model is None else self.success_model.state_dict(),
-            "critic_calibration": self.critic_calibration.state_dict(),
-            "old_goals": None if self.old_goals is None else self.old_goals.state_dict(),
-            "stall_count": self.stall_count,
-            "frontier_reach": self.frontier_reach,
-            "frontier_count": self.frontier_count,
-            "frontier_pushes": self.frontier_pushes,
-        }
+            "labeler": self.labeler.state_dict(),
+            "guards": {g.name: g.state_dict() for g in self.guards},
+        })
 
-    def _apply_state(self, state: dict[str, Any]) -> None:
-        if state["method"] != self.method:
-            raise ValueError(f"saved curriculum is {state['method']!r}, this callback is {self.method!r}")
+    def _check_compatible(self, state: dict[str, Any], source: str = "saved curriculum") -> None:
+        """Raise ``ValueError`` naming what a saved curriculum has that this callback does not: the method, the
+        preset, the goal dimension, the GAN's shape."""
+        problems = []
+        if state.get("method") != self.method:
+            problems.append(f"method {state.get('method')!r} (this callback: {self.method!r})")
+        saved_preset = state.get("preset")
+        if self.preset_name is not None and saved_preset is not None and saved_preset != self.preset_name:
+            problems.append(f"preset {saved_preset!r} (this callback: {self.preset_name!r})")
+        adapter = self.context.adapter
+        if adapter is not None and state.get("goal_dim") is not None and int(state["goal_dim"]) != adapter.goal_dim:
+            problems.append(f"goal dimension {state['goal_dim']} (this env: {adapter.goal_dim})")
+        saved_gan = (state.get("settings") or {}).get("gan_kwargs") or {}
+        gan_defaults = {p.name: p.default for p in inspect.signature(GoalGAN).parameters.values()}
+        for key in _GAN_SHAPE:
+            saved = saved_gan.get(key, gan_defaults[key])
+            mine = self.gan_kwargs.get(key, gan_defaults[key])
+            if (list(saved) if isinstance(saved, (list, tuple)) else saved) != (
+                    list(mine) if isinstance(mine, (list, tuple)) else mine):
+                problems.append(f"GAN {key} {saved!r} (this callback's gan_kwargs: {mine!r})")
+        if self.gan is not None and state.get("gan") is not None:
+            for net in ("generator", "discriminator"):
+                ours = getattr(self.gan, net).state_dict()
+                for key, tensor in state["gan"][net].items():
+                    if key not in ours or tuple(ours[key].shape) != tuple(tensor.shape):
+                        problems.append(f"GAN {net} {key} of shape {tuple(tensor.shape)} (this GAN: "
+                                        f"{None if key not in ours else tuple(ours[key].shape)})")
+                        break
+        if problems:
+            raise ValueError(f"{source}: the saved curriculum does not fit this GoalGANCallback: saved with "
+                             + "; ".join(problems))
+
+    def _apply_state(self, state: dict[str, Any], source: str = "saved curriculum") -> None:
+        self._check_compatible(state, source)
         if state["gan"] is not None:
             assert self.gan is not None
             self.gan.load_state_dict(state["gan"])
+        state = _from_saved({k: v for k, v in state.items() if k != "gan"})
         if state["buffer"] is not None:
             assert self.buffer is not None
             self.buffer.load_state_dict(state["buffer"])
         self.goals = None if state["goals"] is None else np.asarray(state["goals"], dtype=np.float32)
         self.rng.bit_generator.state = state["rng"]
         self.iteration = state["iteration"]
-        self.curriculum_env_steps = state["curriculum_env_steps"]
-        self.curriculum_seconds = state["curriculum_seconds"]
+        self.curriculum_env_steps = int(state["curriculum_env_steps"])
+        self.curriculum_seconds = float(state["curriculum_seconds"])
         self.label_history = list(state.get("label_history", []))
-        self._last_iteration_step = state.get("last_iteration_step", 0)
+        self._last_iteration_step = int(state.get("last_iteration_step", 0))
         self._carried_records = list(state.get("episode_records", []))
-        # Saved by later versions only: older checkpoints resume with an empty success model / old-goal buffer.
         self.sampler.load_state_dict(state.get("sampler", {}))
-        if state.get("success_model") is not None:
-            assert self.success_model is not None
-            self.success_model.load_state_dict(state["success_model"])
-        if state.get("old_goals") is not None:
-            assert self.old_goals is not None
-            self.old_goals.load_state_dict(state["old_goals"])
-        if state.get("critic_calibration") is not None:
-            self.critic_calibration.load_state_dict(state["critic_calibration"])
-        self.stall_count = int(state.get("stall_count", 0))
-        self.frontier_reach = int(state.get("frontier_reach", 0))
-        self.frontier_count = int(state.get("frontier_count", 0))
-        self.frontier_pushes = int(state.get("frontier_pushes", 0))
+        self.labeler.load_state_dict(state.get("labeler", {}))
+        saved_guards = state.get("guards", {})
+        for guard in self.guards:
+            guard.load_state_dict(saved_guards.get(guard.name, {}))
 
-    def save(self, path: str) -> None:
+    def save(self, path: str | os.PathLike) -> None:
+        """Save the curriculum (GAN, optimisers, goal buffer, RNG, parts' state, settings) to ``path``; it loads
+        with ``torch.load(weights_only=True)``."""
         th.save(self.state_dict(), path)
 
-    def load(self, path: str) -> None:
-        """Load a saved curriculum; applied now if the callback is set up, else when training starts."""
-        state = th.load(path, weights_only=False)
-        if self.buffer is None or self.success_model is None:  # not set up yet (_init_callback builds both)
-            self._pending_state = state
+    def load(self, path: str | os.PathLike) -> None:
+        """Load a curriculum saved by :meth:`save`; applied now if the callback is set up, else when training starts.
+
+        The file is read with ``torch.load(weights_only=True)`` (tensors and plain containers: no code runs) and
+        checked against this callback (method, preset, goal dimension, GAN shape).
+
+        :raises ValueError: a file that is not such a curriculum, or one that does not fit (naming the file and what
+            differs)
+        """
+        source = os.fspath(path)
+        try:
+            state = th.load(source, weights_only=True, map_location="cpu")
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # weights_only refusals are UnpicklingError; damaged files many kinds
+            raise ValueError(f"{source}: not a curriculum file loadable with torch.load(weights_only=True) "
+                             f"({type(exc).__name__}: {exc})") from exc
+        required = ("method", "gan", "buffer", "goals", "rng", "iteration", "curriculum_env_steps",
+                    "curriculum_seconds")
+        if not isinstance(state, dict) or any(key not in state for key in required):
+            missing = [k for k in required if not isinstance(state, dict) or k not in state]
+            raise ValueError(f"{source}: not a GoalGANCallback curriculum (missing {missing})")
+        self._check_compatible(state, source)
+        if self.label_env is None:  # not set up yet (_init_callback builds the parts' state)
+            self._pending_state, self._pending_path = state, source
         else:
-            self._apply_state(state)
+            self._apply_state(state, source)

@@ -79,7 +79,7 @@ class GoalGANCallback(_GoalGANCallback):
     drawing its goal-space pictures into the run folder and the run's logger.
 
     Takes the same keyword arguments (all YAML-serialisable: ``method``, ``n_goals``, ``steps_per_iteration``,
-    ``label_source``, ``n_rollouts``, ``gan_kwargs``, ``adapter_kwargs``, ...). ``plot_dir``: None (default) for
+    ``labeler``, ``guards``, ``gan_kwargs``, ``adapter_kwargs``, ...). ``plot_dir``: None (default) for
     ``<run folder>/goal_space`` (no files during ``-optimize``, where trials share no run folder), a relative path
     for a folder inside the run folder, ``False`` for no pictures at all. Each picture is also logged as the image
     ``curriculum/goal_space`` (tensorboard). The pictures are drawn by an iteration listener

@@ -164,6 +164,7 @@ def load_config_entry(conf_file: str, env_id: str) -> dict[str, Any]:
 def goal_method_override(conf_file: str, env_id: str, method: str) -> str:
     """A ``-params`` item (``callback:[...]``) that runs the config's callbacks with the curriculum ``method``."""
     from sb3_goalgan.goalgan import METHODS
+    from sb3_goalgan.goalgan.samplers import switch_method
 
     if method not in METHODS:
         raise SystemExit(f"--goal-method: unknown method {method!r}; choose one of {METHODS}")
@@ -175,7 +176,7 @@ def goal_method_override(conf_file: str, env_id: str, method: str) -> str:
             (name, kwargs), = entry.items()
             if str(name).endswith(_GOALGAN_CALLBACK_SUFFIX):
                 kwargs = dict(kwargs or {})
-                kwargs["method"] = method
+                kwargs["method"] = switch_method(kwargs.get("method"), method)  # keeps the settings it takes
                 entry[name] = kwargs
                 found = True
     if not found:

@@ -32,8 +32,8 @@ COLUMNS = ["method", "env", "seed", "env_steps"]
 #: ``pointmass`` suite: the overrides travel in the job's JSON to its process, which re-imports the suites.
 TINY_CURRICULUM = {
     "learner": {"n_steps": 250, "batch_size": 50, "policy_kwargs": "dict(net_arch=[16])"},
-    "curriculum": {"n_goals": 10, "steps_per_iteration": 250, "gan_iterations": 2, "init_gan_iterations": 2,
-                   "init_episodes": 1, "n_rollouts": 1},
+    "curriculum": {"n_goals": 10, "steps_per_iteration": 250,
+                   "method": {"name": "goalgan", "gan_iterations": 2, "init_gan_iterations": 2, "init_episodes": 1}},
     "wrapper": {"adapter_kwargs": {"grid_spacing": 2.0}},
 }
 
@@ -91,7 +91,7 @@ def test_job_names_paths_and_subsets(bench, tmp_path):
 @pytest.mark.parametrize("job", [
     dict(suite="pointmass", env="sb3_goalgan/PointMass3D-v0", method="goalgan", seed=0),
     dict(suite="umaze_sac_neg", env="PointMaze_UMaze-v3", method="mega", seed=2, steps=12_000, eval_every=1000,
-         tag="pred", overrides=json.dumps({"curriculum": {"label_source": "predictor", "note": "a b's \"c\""}})),
+         tag="pred", overrides=json.dumps({"curriculum": {"labeler": "predictor", "note": "a b's \"c\""}})),
     dict(suite="tiny", env="sb3_goalgan/PointMass2D-v0", method="uniform_feasible", seed=5),
 ])
 def test_job_command_round_trips_through_main(bench, tmp_path, monkeypatch, job):
@@ -158,11 +158,12 @@ def test_run_one_resumes_skips_extends_or_restarts(bench, tmp_path, monkeypatch,
     assert call["csv_existed"] and call["checkpoint_dir"] == paths["checkpoint"] and call["keep_checkpoint"]
     assert call["total_env_steps"] == 300_000 and call["eval_every"] == bench.SUITES["umaze_sac"].eval_every
     assert call["method"] == "goalgan" and call["learner"] == "sac_her" and call["reward_type"] == "env"
-    assert call["callback_kwargs"]["label_source"] == "both" and "method" not in call["callback_kwargs"]
+    assert call["callback_kwargs"]["labeler"] == {"name": "both", "n_rollouts": 1}
+    assert call["callback_kwargs"]["method"] == {"name": "goalgan", "goal_noise_std": 0.15}  # the entry's settings
     assert "replay_buffer_class" not in call["learner_kwargs"]  # the learner's own HerReplayBuffer
     summary = read_json(paths["json"])
     assert summary["final_coverage"] == 0.5 and summary["env_steps"] == 300_000
-    assert summary["command"] == job.command() and summary["callback_kwargs"]["label_source"] == "both"
+    assert summary["command"] == job.command() and summary["callback_kwargs"]["labeler"]["name"] == "both"
     zoo = shlex.split(summary["zoo_command"])
     assert zoo[:6] == ["python", "-m", "sb3_goalgan.zoo", "train", "--algo", "sac"]
     assert zoo[zoo.index("-n") + 1] == "300000" and zoo[zoo.index("-conf") + 1] == "zoo_configs/goalgan_sac.yml"

@@ -13,6 +13,8 @@ import pytest
 
 from sb3_goalgan.experiments.config import ZooEntry, zoo_command
 from sb3_goalgan.experiments.curriculum import run_kwargs_from_entry
+from sb3_goalgan.goalgan import GoalGANCallback
+from sb3_goalgan.goalgan.samplers import switch_method
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
@@ -75,8 +77,12 @@ def test_larger_suites_keep_the_envs_horizon_and_give_goalgan_alone_the_new_labe
             if suite in ("large_sac", "antumaze_sac", "antopen_sac"):  # sized to finish inside one session
                 assert kwargs["learner_kwargs"]["train_freq"] == 4, (suite, method)
                 assert SUITES[suite].steps == entry.n_timesteps == 500_000, (suite, method)
-            assert (callback.get("label_source") == "predictor") == new_labels, (suite, method)
-            assert (callback.get("replay_old_fraction", 0.0) > 0) == new_labels, (suite, method)
+            # What the callback resolves to on the suite's learner (its family's preset under the entry's settings).
+            spec = switch_method(callback.pop("method", None), kwargs["method"])
+            family = "off_policy_her" if SUITES[suite].algo == "sac" else "on_policy"
+            settings = GoalGANCallback(method=spec, preset=family, **callback).settings
+            assert (settings["labeler"]["name"] == "predictor") == new_labels, (suite, method)
+            assert ("replay" in {g["name"] for g in settings["guards"]}) == new_labels, (suite, method)
 
 
 def _params(command: str) -> tuple[list[str], dict]:

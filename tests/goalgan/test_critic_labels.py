@@ -1,4 +1,4 @@
-"""Goal labels from the learner's critic (``label_source="critic"``): the logistic calibration of critic values on
+"""Goal labels from the learner's critic (``labeler="critic"``): the logistic calibration of critic values on
 episode outcomes, labels that follow the critic, and runs through the callback with SAC + HER and TRPO."""
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def test_labels_follow_the_calibrated_critic(tmp_path):
     model = _sac()
     model.policy.critic = _DistanceCritic()
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    cb = GoalGANCallback(n_goals=30, steps_per_iteration=10**9, label_source="critic", n_rollouts=0, seed=0)
+    cb = GoalGANCallback(labeler="critic", n_goals=30, steps_per_iteration=10**9, seed=0, preset="paper")
     cb.init_callback(model)
     rng = np.random.default_rng(1)
     past = rng.uniform([-5.0, -5.0], [-0.5, 5.0], size=(3000, 2)).astype(np.float32)
@@ -104,8 +104,8 @@ def test_labels_follow_the_calibrated_critic(tmp_path):
     fresh_wins = rng.random(500) < 1.0 / (1.0 + np.exp(3.0 * (np.linalg.norm(fresh, axis=1) - 2.0)))
     cb._carried_records = [dict(goal_id=np.full(500, -1), goal=fresh, success=fresh_wins)]
     passes = []
-    critic_pass = cb.goal_values
-    cb.goal_values = lambda goals: passes.append(len(goals)) or critic_pass(goals)
+    critic_pass = cb.context.goal_values  # what the labeler calls
+    cb.context.goal_values = lambda goals: passes.append(len(goals)) or critic_pass(goals)
     cb.outer_iteration()
     # The score, the refit and the labels come from one critic pass (one start state): new episodes, the
     # calibration window, the goal set.
@@ -113,17 +113,17 @@ def test_labels_follow_the_calibrated_critic(tmp_path):
     assert cb.label_history[-1]["critic_brier"] < 0.15  # a coin would score 0.25
     assert cb.label_history[-1]["critic_brier_held_out"] < 0.15
     # The stall and frontier pushes rate their candidates with the same model.
-    p = cb._predict_success(np.array([[0.0, 0.3], [0.0, 4.8]], dtype=np.float32))
+    p = cb.labeler.predict(np.array([[0.0, 0.3], [0.0, 4.8]], dtype=np.float32))
     assert p[0] > 0.9 > 0.1 > p[1]
 
 
 def test_a_learner_without_a_critic_is_refused():
     model = _sac()
     model.policy.critic = None  # SAC's policy has no predict_values either
-    with pytest.raises(ValueError, match="label_source='critic'"):
-        GoalGANCallback(label_source="critic", n_rollouts=0).init_callback(model)
-    with pytest.raises(ValueError, match="critic_calibration_records"):
-        GoalGANCallback(critic_calibration_records=0)
+    with pytest.raises(ValueError, match="labeler 'critic' needs a learner with a critic"):
+        GoalGANCallback(labeler="critic", preset="paper").init_callback(model)
+    with pytest.raises(ValueError, match="calibration_records"):
+        GoalGANCallback(labeler={"name": "critic", "calibration_records": 0})
 
 
 @pytest.mark.parametrize("algo", ["sac", "trpo"])
@@ -133,16 +133,17 @@ def test_critic_labels_train_end_to_end_and_survive_save_load(tmp_path, algo):
     else:
         env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
         model = TRPO("MultiInputPolicy", env, n_steps=128, batch_size=128, policy_kwargs=dict(net_arch=[16]), seed=0)
-    cb = GoalGANCallback(n_goals=10, steps_per_iteration=256, label_source="critic", n_rollouts=0,
-                         stall_patience=1, gan_iterations=5, init_gan_iterations=5, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler="critic", guards=[{"name": "stall", "patience": 1}], n_goals=10,
+                         steps_per_iteration=256, seed=0, preset="paper")
     model.learn(1536, callback=cb)
-    assert cb.iteration >= 4 and cb.critic_calibration.n_fitted > 0
+    assert cb.iteration >= 4 and cb.labeler.calibration.n_fitted > 0
     assert all("critic_slope" in h for h in cb.label_history)
     assert any("critic_brier" in h and "critic_brier_held_out" in h for h in cb.label_history)
     means = [h["success_model_mean"] for h in cb.label_history]
     assert all(0.0 < m < 1.0 for m in means)  # graded, not 0 / 1
     cb.save(tmp_path / "curriculum.pt")
-    resumed = GoalGANCallback(n_goals=10, label_source="critic", n_rollouts=0, seed=3)
+    resumed = GoalGANCallback(labeler="critic", n_goals=10, seed=3, preset="paper")
     resumed.load(tmp_path / "curriculum.pt")
     resumed.init_callback(model)
-    assert resumed.critic_calibration.state_dict() == cb.critic_calibration.state_dict()
+    assert resumed.labeler.calibration.state_dict() == cb.labeler.calibration.state_dict()

@@ -75,8 +75,9 @@ def test_negative_sparse_reward_is_minus_one_until_the_goal_and_survives_the_cal
     venv = make_curriculum_env(PM2, n_envs=2, seed=0, reward_type="negative_sparse")
     model = SAC("MultiInputPolicy", venv, replay_buffer_class=HerReplayBuffer, learning_starts=300, batch_size=64,
                 policy_kwargs=dict(net_arch=[32, 32]), seed=0)
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=200, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
-                         init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=200, seed=0,
+                         preset="paper")
     model.learn(700, callback=cb)
     assert venv.get_attr("reward_type") == ["negative_sparse"] * 2
     rewards = model.replay_buffer.sample(256).rewards
@@ -95,24 +96,26 @@ def test_wrapper_passes_env_checkers_and_rejects_bad_input():
 
 def test_callback_bad_input_and_unwrapped_env():
     with pytest.raises(ValueError, match="unknown method"):
-        GoalGANCallback(method="nope")
+        GoalGANCallback(method="nope", preset="paper")
     with pytest.raises(ValueError, match="R_min"):
-        GoalGANCallback(r_min=0.9, r_max=0.1)
-    with pytest.raises(ValueError, match="label_source"):
-        GoalGANCallback(label_source="magic")
+        GoalGANCallback(goid_range=(0.9, 0.1), preset="paper")
+    with pytest.raises(ValueError, match="unknown labeler 'magic'"):
+        GoalGANCallback(labeler="magic", preset="paper")
     with pytest.raises(ValueError, match="goal_noise_scale"):
-        GoalGANCallback(goal_noise_scale="huge")
+        GoalGANCallback(method=dict(name="goalgan", goal_noise_scale="huge"), preset="paper")
     env = make_vec_env(PM2, n_envs=1)
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
     with pytest.raises(ValueError, match="GoalCurriculumWrapper"):
-        model.learn(64, callback=GoalGANCallback())
+        model.learn(64, callback=GoalGANCallback(preset="paper"))
 
 
 @pytest.mark.parametrize("scale", ["bounds", "spread"])
 def test_goal_noise_follows_its_scale(scale):
     env = make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64)
-    callback = GoalGANCallback(n_goals=300, buffer_fraction=0.0, goal_noise_std=0.1, goal_noise_scale=scale, seed=0)
+    callback = GoalGANCallback(method=dict(name="goalgan", buffer_fraction=0.0, goal_noise_std=0.1,
+                                           goal_noise_scale=scale),
+                               n_goals=300, seed=0, preset="paper")
     callback.init_callback(model)
     rng = np.random.default_rng(0)
     fake = np.stack([rng.normal(0.5, 0.2, 300), np.full(300, 2.0)], axis=1).astype(np.float32)
@@ -130,8 +133,11 @@ def test_goal_noise_follows_its_scale(scale):
 def test_every_method_runs_with_two_envs(method):
     env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
-    cb = GoalGANCallback(method=method, n_goals=20, steps_per_iteration=256, n_rollouts=1, gan_iterations=10,
-                         init_gan_iterations=10, init_episodes=2, seed=0)
+    spec = {"name": method, **(dict(gan_iterations=10, init_gan_iterations=10, init_episodes=2)
+                               if method in ("goalgan", "fit_all") else dict(n_rollouts=1) if method == "oracle"
+                               else {})}
+    cb = GoalGANCallback(method=spec, labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20,
+                         steps_per_iteration=256, seed=0, preset="paper")
     model.learn(1024, callback=cb)
     assert cb.iteration >= 2
     goals = np.concatenate([g for g in env.get_attr("goals")])
@@ -147,11 +153,14 @@ def test_every_method_runs_with_two_envs(method):
 def test_curriculum_state_round_trips(tmp_path):
     env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
-                         init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=128, seed=0,
+                         preset="paper")
     model.learn(512, callback=cb)
     cb.save(tmp_path / "curriculum.pt")
-    resumed = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, seed=123)
+    resumed = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5),
+                              labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=128,
+                              seed=123, preset="paper")
     resumed.load(tmp_path / "curriculum.pt")
     model2 = PPO("MultiInputPolicy", make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper), n_steps=128)
     resumed.init_callback(model2)
@@ -163,7 +172,7 @@ def test_curriculum_state_round_trips(tmp_path):
     assert resumed.gan.generator_optimizer.state_dict()["state"].keys() == cb.gan.generator_optimizer.state_dict()[
         "state"].keys()
     with pytest.raises(ValueError, match="saved curriculum"):
-        other = GoalGANCallback(method="uniform")
+        other = GoalGANCallback(method="uniform", preset="paper")
         other.load(tmp_path / "curriculum.pt")
         other.init_callback(model2)
 
@@ -173,7 +182,7 @@ def test_saving_the_curriculum_leaves_the_envs_episode_records_alone():
     of an iteration would otherwise change what that iteration labels)."""
     env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=64, seed=0)
-    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=10_000, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=10_000, seed=0, preset="paper")
     model.learn(640, callback=cb)  # no outer iteration yet: every finished episode is still unlabelled
     pending = sum(len(r["goal_id"]) for r in env.env_method("episode_records"))
     assert pending > 0
@@ -187,8 +196,9 @@ def test_tiny_curriculum_raises_coverage():
     """Goal GAN with PPO on the 2-D point mass: coverage of the feasible grid rises from near zero."""
     run = run_curriculum(
         PM2, method="goalgan", learner="ppo", seed=0, total_env_steps=40_000, eval_every=40_000,
-        callback_kwargs=dict(n_goals=50, steps_per_iteration=4096, n_rollouts=1, gan_iterations=100,
-                             init_gan_iterations=200, init_episodes=5),
+        callback_kwargs=dict(method=dict(name="goalgan", gan_iterations=100, init_gan_iterations=200, init_episodes=5),
+                             labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=50, steps_per_iteration=4096,
+                             preset="paper"),
         learner_kwargs=dict(n_steps=1024, batch_size=256),
     )
     before, after = run.rows[0]["coverage"], run.rows[-1]["coverage"]
@@ -237,8 +247,9 @@ def test_curriculum_logs_its_keys_with_progress_bar(tmp_path):
     env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5, init_gan_iterations=5,
-                         init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=128, seed=0,
+                         preset="paper")
     plot_cb = GoalSpacePlotCallback(tmp_path / "goals")
     model.learn(512, callback=[cb, plot_cb], progress_bar=True)  # found through the progress bar's nested list
     assert len(list((tmp_path / "goals").glob("goals_*.png"))) == cb.iteration >= 2
@@ -257,8 +268,9 @@ def test_seeded_curricula_are_identical():
     def goals_after_training(seed):
         env = make_vec_env(PM2, n_envs=1, seed=seed, wrapper_class=GoalCurriculumWrapper)
         model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=128, seed=seed)
-        cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5,
-                             init_gan_iterations=5, init_episodes=1, seed=seed)
+        cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                             labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=128,
+                             seed=seed, preset="paper")
         model.learn(384, callback=cb)
         return cb.goals
 
@@ -278,8 +290,9 @@ def test_curriculum_with_off_policy_her_and_trpo(learner):
         # learning_starts must exceed n_envs x episode length so HER has finished episodes to relabel.
         model = cls("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, learning_starts=300,
                     batch_size=64, policy_kwargs=dict(net_arch=[32, 32]), seed=0)
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=200, label_source="both", n_rollouts=1, gan_iterations=5,
-                         init_gan_iterations=5, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "both", "n_rollouts": 1}, n_goals=20, steps_per_iteration=200, seed=0,
+                         preset="paper")
     model.learn(800, callback=cb)
     assert cb.iteration >= 2
     pushed = env.get_attr("goals")[0]
@@ -292,7 +305,7 @@ def test_curriculum_with_off_policy_her_and_trpo(learner):
 def test_outer_iterations_keep_their_clock_across_learn_calls():
     env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = PPO("MultiInputPolicy", env, n_steps=100, batch_size=100, seed=0)
-    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=200, seed=0)
+    cb = GoalGANCallback(method="uniform", n_goals=10, steps_per_iteration=200, seed=0, preset="paper")
     for _ in range(3):  # 3 x 300 steps: iterations at 200, 400, 600 and 800
         model.learn(300, callback=cb, reset_num_timesteps=False)
     assert cb.iteration == 4
@@ -311,8 +324,9 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
         method="goalgan", learner="sac_her", seed=0, total_env_steps=3_000, eval_every=1_000,
         # The first outer iteration (at 1,500 learner steps) comes after the first checkpoint: the checkpoint must
         # carry the episode outcomes not yet labelled.
-        callback_kwargs=dict(n_goals=20, steps_per_iteration=1_500, label_source="both", n_rollouts=1,
-                             gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+        callback_kwargs=dict(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                             labeler={"name": "both", "n_rollouts": 1}, n_goals=20, steps_per_iteration=1_500,
+                             preset="paper"),
         learner_kwargs=dict(learning_starts=300, batch_size=64, policy_kwargs=dict(net_arch=[32, 32])),
         csv_path=str(csv_path), checkpoint_dir=str(ckpt),
     )
@@ -349,8 +363,8 @@ def test_finished_run_with_kept_checkpoint_extends(tmp_path):
     csv_path, ckpt = tmp_path / "job.csv", tmp_path / "ckpt"
     kwargs = dict(
         method="goalgan", learner="sac_her", seed=0, eval_every=1_000,
-        callback_kwargs=dict(n_goals=10, steps_per_iteration=1_000, label_source="episodes",
-                             gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+        callback_kwargs=dict(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                             labeler="episodes", n_goals=10, steps_per_iteration=1_000, preset="paper"),
         learner_kwargs=dict(learning_starts=300, batch_size=32, policy_kwargs=dict(net_arch=[16, 16])),
         csv_path=str(csv_path), checkpoint_dir=str(ckpt), keep_checkpoint=True,
     )

@@ -44,14 +44,15 @@ def test_lattice_reach_and_sparse_rim():
     assert sorted(map(tuple, rim.round(3))) == sorted(map(tuple, strays.astype(np.float32).round(3)))
 
 
-def _confined_curriculum(tmp_path, **kwargs) -> GoalGANCallback:
+def _confined_curriculum(tmp_path, frontier: dict | None = None, **method_kwargs) -> GoalGANCallback:
     """A curriculum whose GAN only ever generates goals in the left part of the box (x in [-4, -1]) and never
     learns, all of them GOID: it never proposes the right half on its own."""
     env = make_vec_env(PM2, n_envs=1, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = TRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, policy_kwargs=dict(net_arch=[8]), seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    cb = GoalGANCallback(n_goals=60, steps_per_iteration=10**9, label_source="predictor", n_rollouts=0,
-                         goal_noise_std=0.0, seed=0, **kwargs)
+    guards = [] if frontier is None else [{"name": "frontier", **frontier}]
+    cb = GoalGANCallback(method=dict(name="goalgan", goal_noise_std=0.0, **method_kwargs), labeler="predictor",
+                         guards=guards, n_goals=60, steps_per_iteration=10**9, seed=0, preset="paper")
     cb.init_callback(model)
     rng = np.random.default_rng(0)
     cb.gan.sample = lambda n: np.stack([rng.uniform(-4, -1, n), rng.uniform(-4, 4, n)], axis=1).astype(np.float32)
@@ -77,7 +78,7 @@ def test_goals_that_stay_goid_but_stop_spreading_reach_the_other_half(tmp_path):
     assert max(_iterate(confined, 10)) <= -1.0  # all GOID, so the stall rule would never fire; the right half: never
     assert all(h["goid"] > 0.8 for h in confined.label_history)
 
-    cb = _confined_curriculum(tmp_path / "push", frontier_patience=2)
+    cb = _confined_curriculum(tmp_path / "push", frontier=dict(patience=2))
     right = _iterate(cb, 10)  # the stub GAN never follows: each push waits for the reach to stall again
     pushed = [h["frontier_action"] for h in cb.label_history]
     # The left part's 24 lattice cells are all reached after 3 iterations; 2 more without a new cell, then a push
@@ -94,18 +95,18 @@ def test_goals_that_stay_goid_but_stop_spreading_reach_the_other_half(tmp_path):
 
 
 def test_no_push_once_every_lattice_cell_is_reached(tmp_path):
-    cb = _confined_curriculum(tmp_path, frontier_patience=1, frontier_grid=1)  # one cell: reached at once
+    cb = _confined_curriculum(tmp_path, frontier=dict(patience=1, grid=1))  # one cell: reached at once
     _iterate(cb, 4)
     assert [h["frontier_action"] for h in cb.label_history] == [0, 0, 0, 0]
-    assert cb.frontier_count >= 1 and cb.frontier_reach == 1
+    assert cb.guard("frontier").count >= 1 and cb.guard("frontier").reach == 1
 
 
 def test_a_push_that_reaches_nothing_new_gives_up(tmp_path):
     """A push whose goals land where the buffer already reaches (here: stubbed to the GAN's own left part) never
-    grows the reach: without frontier_give_up it fires at every iteration to the end; with it, it stops after 3."""
+    grows the reach: without give_up it fires at every iteration to the end; with it, it stops after 3."""
     def confined_push(**kwargs):
-        cb = _confined_curriculum(tmp_path / str(kwargs), frontier_patience=2, **kwargs)
-        cb._frontier_goals = cb.gan.sample
+        cb = _confined_curriculum(tmp_path / str(kwargs), frontier=dict(patience=2, **kwargs))
+        cb.guard("frontier").propose = cb.gan.sample
         return cb
 
     def pushed(cb):
@@ -114,34 +115,36 @@ def test_a_push_that_reaches_nothing_new_gives_up(tmp_path):
     forever = confined_push()
     _iterate(forever, 12)
     assert pushed(forever) == [False] * 4 + [True] * 8  # from the 5th iteration (see above), then at every one
-    cb = confined_push(frontier_give_up=3)
+    cb = confined_push(give_up=3)
     _iterate(cb, 12)
     assert pushed(cb) == [False] * 4 + [True] * 3 + [False] * 5
-    assert cb.frontier_pushes == 3 and cb.label_history[-1]["frontier_pushes"] == 3
+    assert cb.guard("frontier").pushes == 3 and cb.label_history[-1]["frontier_pushes"] == 3
     # The reach growing again re-arms the push (here: the buffer gains a goal in a new cell).
     cb.buffer.add(np.array([[4.5, 4.5]], dtype=np.float32))
     _iterate(cb, 3)
-    assert pushed(cb)[-3:] == [False, False, True] and cb.frontier_pushes == 1
-    with pytest.raises(ValueError, match="frontier_give_up"):
-        GoalGANCallback(frontier_give_up=-1)
+    assert pushed(cb)[-3:] == [False, False, True] and cb.guard("frontier").pushes == 1
+    with pytest.raises(ValueError, match="give_up"):
+        GoalGANCallback(guards=[{"name": "frontier", "give_up": -1}])
 
 
 def test_frontier_state_survives_save_load_and_bad_kwargs_are_named(tmp_path):
-    cb = _confined_curriculum(tmp_path, frontier_patience=2, out_of_bounds="reflect")
+    cb = _confined_curriculum(tmp_path, frontier=dict(patience=2), out_of_bounds="reflect")
     _iterate(cb, 4)
     cb.save(tmp_path / "curriculum.pt")
-    resumed = GoalGANCallback(n_goals=60, label_source="predictor", n_rollouts=0, frontier_patience=2, seed=5)
+    resumed = GoalGANCallback(labeler="predictor", guards=[{"name": "frontier", "patience": 2}], n_goals=60, seed=5,
+                              preset="paper")
     resumed.load(tmp_path / "curriculum.pt")
     env = make_vec_env(PM2, n_envs=1, wrapper_class=GoalCurriculumWrapper)
     resumed.init_callback(TRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, policy_kwargs=dict(net_arch=[8])))
-    assert ((resumed.frontier_reach, resumed.frontier_count, resumed.frontier_pushes)
-            == (cb.frontier_reach, cb.frontier_count, cb.frontier_pushes))
-    assert cb.frontier_reach > 0
-    for bad in (dict(frontier_patience=-1), dict(frontier_fraction=0.0), dict(frontier_grid=0)):
+    assert resumed.guard("frontier").state_dict() == cb.guard("frontier").state_dict()
+    assert cb.guard("frontier").reach > 0
+    for bad in (dict(patience=-1), dict(fraction=0.0), dict(grid=0)):
         with pytest.raises(ValueError, match=next(iter(bad))):
-            GoalGANCallback(**bad)
+            GoalGANCallback(guards=[{"name": "frontier", **bad}])
+    with pytest.raises(ValueError, match="unknown argument 'patiense'.*'patience'"):
+        GoalGANCallback(guards=[{"name": "frontier", "patiense": 2}])
     with pytest.raises(ValueError, match="out_of_bounds"):
-        GoalGANCallback(out_of_bounds="wrap")
+        GoalGANCallback(method=dict(name="goalgan", out_of_bounds="wrap"), preset="paper")
 
 
 @pytest.mark.parametrize("out_of_bounds", ["clip", "reflect"])
@@ -149,7 +152,7 @@ def test_generated_goals_on_the_box_faces(tmp_path, out_of_bounds):
     """With wide noise around goals near the box's corner, clipping puts a large share of the GAN's goals on the
     box's faces; reflecting puts none there."""
     cb = _confined_curriculum(tmp_path, out_of_bounds=out_of_bounds, buffer_fraction=0.0)
-    cb.goal_noise_std = 0.3
+    cb.sampler.goal_noise_std = 0.3
     goals = cb.sampler.sample(400)
     assert ((goals >= -5.0) & (goals <= 5.0)).all()
     on_face = float(np.isclose(np.abs(goals), 5.0).any(axis=1).mean())
@@ -159,9 +162,10 @@ def test_generated_goals_on_the_box_faces(tmp_path, out_of_bounds):
 def test_frontier_push_and_reflection_train_end_to_end():
     env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = TRPO("MultiInputPolicy", env, n_steps=128, batch_size=128, policy_kwargs=dict(net_arch=[16]), seed=0)
-    cb = GoalGANCallback(n_goals=10, steps_per_iteration=128, label_source="predictor", n_rollouts=0,
-                         frontier_patience=1, out_of_bounds="reflect", gan_iterations=5, init_gan_iterations=5,
-                         init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", out_of_bounds="reflect", gan_iterations=5, init_gan_iterations=5,
+                                     init_episodes=1),
+                         labeler="predictor", guards=[{"name": "frontier", "patience": 1}], n_goals=10,
+                         steps_per_iteration=128, seed=0, preset="paper")
     model.learn(768, callback=cb)
     assert cb.iteration >= 3 and all("frontier_action" in h for h in cb.label_history)
     goals = env.get_attr("goals")[0]

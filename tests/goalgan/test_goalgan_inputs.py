@@ -75,8 +75,9 @@ def test_callback_replaces_and_logs_nonfinite_goals_of_a_diverged_gan() -> None:
     model = PPO("MultiInputPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, policy_kwargs=dict(net_arch=[16]),
                 seed=0, device="cpu")
     # r_min = 0, r_max = 1: every labelled goal is GOID, so the GAN trains (on NaN weights) every iteration.
-    cb = GoalGANCallback(n_goals=12, steps_per_iteration=10_000, r_min=0.0, r_max=1.0, n_rollouts=1,
-                         gan_iterations=2, init_gan_iterations=2, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=2, init_gan_iterations=2, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=12, steps_per_iteration=10_000,
+                         seed=0, goid_range=(0.0, 1.0), preset="paper")
     model.learn(64, callback=cb)
     assert cb.gan is not None
     with th.no_grad():
@@ -98,7 +99,8 @@ def test_callback_replaces_and_logs_nonfinite_goals_of_a_diverged_gan() -> None:
 def test_callback_names_the_env_indices_without_the_wrapper() -> None:
     venv = DummyVecEnv([lambda: GoalCurriculumWrapper(gym.make(PM2)), lambda: gym.make(PM2)])
     model = PPO("MultiInputPolicy", venv, n_steps=32, batch_size=64, device="cpu")
-    cb = GoalGANCallback(n_goals=4, init_gan_iterations=1, init_episodes=1, n_rollouts=1)
+    cb = GoalGANCallback(method=dict(name="goalgan", init_gan_iterations=1, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=4, preset="paper")
     with pytest.raises(ValueError, match=r"GoalCurriculumWrapper.*training env indices \[1\] of 2"):
         model.learn(32, callback=cb)
 

@@ -34,7 +34,7 @@ def _hand_made(model: SAC, **kwargs) -> GoalGANCallback:
     buffer.observations["achieved_goal"][: len(achieved), 0] = achieved
     buffer.pos = len(achieved)
     model.set_logger(configure(None, []))
-    cb = GoalGANCallback(method="mega", n_goals=3, seed=0, **kwargs)
+    cb = GoalGANCallback(method={"name": "mega", **kwargs}, n_goals=3, seed=0, preset="paper")
     cb.init_callback(model)
     return cb
 
@@ -49,7 +49,7 @@ def test_kde_matches_a_direct_gaussian_mixture():
 
 def test_mega_picks_the_isolated_achieved_goals():
     assert "mega" in METHODS
-    cb = _hand_made(_sac(), mega_value_quantile=0.0)
+    cb = _hand_made(_sac(), value_quantile=0.0)
     assert isinstance(cb.sampler, MegaSampler)
     goals = cb.sampler.sample(3)
     # Every candidate is drawn (403 achieved goals < 500 candidates): the three lowest-density ones are the isolated.
@@ -67,14 +67,14 @@ class _StubCritic(th.nn.Module):
 def test_value_cutoff_drops_the_goals_the_critic_rates_unreachable():
     model = _sac()
     model.policy.critic = _StubCritic()
-    cb = _hand_made(model, mega_value_cutoff=-1.0, mega_value_quantile=0.0)
+    cb = _hand_made(model, value_cutoff=-1.0, value_quantile=0.0)
     values = cb.sampler.goal_values(ISOLATED)
     np.testing.assert_array_equal(values, [-100.0, 0.0, -100.0])  # min over the two critics
     goals = cb.sampler.sample(3)
     assert (goals[:, 0] <= 2.0).all()  # the two isolated goals at x = 4 are gone
     assert any(np.array_equal(g, ISOLATED[1]) for g in goals)  # the reachable isolated goal stays the rarest
     # The quantile cutoff alone (no absolute threshold) drops them too: they are the lowest-valued candidates.
-    cb.mega_value_cutoff, cb.mega_value_quantile = None, 0.004
+    cb.sampler.value_cutoff, cb.sampler.value_quantile = None, 0.004
     assert (cb.sampler.sample(3)[:, 0] <= 2.0).all()
     # If every candidate falls below the cutoff, the most valuable ones are used rather than none.
     chosen, keep = select_low_density(np.zeros(3), 2, values=np.array([-5.0, -1.0, -3.0]), value_cutoff=0.0)
@@ -82,14 +82,14 @@ def test_value_cutoff_drops_the_goals_the_critic_rates_unreachable():
 
 
 def test_mega_needs_enough_candidates():
-    with pytest.raises(ValueError, match="mega_n_candidates >= n_goals"):
-        GoalGANCallback(method="mega", n_goals=10, mega_n_candidates=5)
+    with pytest.raises(ValueError, match="n_candidates >= n_goals"):
+        GoalGANCallback(method={"name": "mega", "n_candidates": 5}, n_goals=10, preset="paper")
 
 
 def test_mega_through_the_callback_sac_her_and_state_round_trip(tmp_path):
     model = _sac(n_envs=2)
-    cb = GoalGANCallback(method="mega", n_goals=8, steps_per_iteration=128, init_episodes=1, mega_n_candidates=64,
-                         mega_kde_samples=256, seed=0)
+    cb = GoalGANCallback(method={"name": "mega", "init_episodes": 1, "n_candidates": 64, "kde_samples": 256},
+                         n_goals=8, steps_per_iteration=128, seed=0, preset="paper")
     model.learn(512, callback=cb)
     assert cb.iteration >= 2 and cb.curriculum_env_steps > 0  # the initial episodes are counted
     goals = model.get_env().get_attr("goals")[0]
@@ -103,8 +103,8 @@ def test_mega_through_the_callback_sac_her_and_state_round_trip(tmp_path):
 
     path = str(tmp_path / "mega.pt")
     cb.save(path)
-    restored = GoalGANCallback(method="mega", n_goals=8, steps_per_iteration=128, init_episodes=1,
-                               mega_n_candidates=64, mega_kde_samples=256, seed=1)
+    restored = GoalGANCallback(method={"name": "mega", "init_episodes": 1, "n_candidates": 64, "kde_samples": 256},
+                               n_goals=8, steps_per_iteration=128, seed=1, preset="paper")
     restored.load(path)
     restored.init_callback(model)
     np.testing.assert_array_equal(restored.sampler.bank, cb.sampler.bank)
@@ -115,8 +115,8 @@ def test_mega_through_the_callback_sac_her_and_state_round_trip(tmp_path):
 def test_mega_on_policy_uses_the_achieved_goals_of_its_rollouts():
     env = make_vec_env(PM2, n_envs=2, seed=0, wrapper_class=GoalCurriculumWrapper)
     model = TRPO("MultiInputPolicy", env, n_steps=64, batch_size=128, policy_kwargs=dict(net_arch=[16]), seed=0)
-    cb = GoalGANCallback(method="mega", n_goals=8, steps_per_iteration=128, init_episodes=1, mega_n_candidates=64,
-                         mega_kde_samples=256, seed=0)
+    cb = GoalGANCallback(method={"name": "mega", "init_episodes": 1, "n_candidates": 64, "kde_samples": 256},
+                         n_goals=8, steps_per_iteration=128, seed=0, preset="paper")
     model.learn(512, callback=cb)
     assert cb.iteration >= 2
     assert len(cb.sampler.bank) > cb.iteration * 64 * 2  # the initial episode, then every iteration's last rollout

@@ -126,8 +126,8 @@ def _ppo(seed: int = 0) -> PPO:
 
 def test_predictor_labels_cost_no_env_steps_and_rollouts_score_it(tmp_path):
     model = _ppo()
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, label_source="predictor", n_rollouts=0,
-                         gan_iterations=5, init_gan_iterations=5, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler="predictor", n_goals=20, steps_per_iteration=128, seed=0, preset="paper")
     model.learn(512, callback=cb)
     assert cb.iteration >= 3
     assert cb.curriculum_env_steps == 100  # the one initial episode of the untrained policy, no labelling
@@ -138,17 +138,18 @@ def test_predictor_labels_cost_no_env_steps_and_rollouts_score_it(tmp_path):
 
     # A cross-validated width (few records here: the grid's middle value until 50 are in) is logged with the labels.
     model = _ppo()
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, label_source="predictor", n_rollouts=0,
-                         gan_iterations=5, init_gan_iterations=5, init_episodes=1, seed=0,
-                         success_model_kwargs=dict(bandwidth="cv", prior_weight=0.0))
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "predictor", "success_model_kwargs": dict(bandwidth="cv", prior_weight=0.0)},
+                         n_goals=20, steps_per_iteration=128, seed=0, preset="paper")
     model.learn(512, callback=cb)
     assert cb.success_model.bandwidth == "cv"
     assert all(h["success_model_bandwidth"] in cb.success_model.bandwidth_grid for h in cb.label_history)
 
     model = _ppo()
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    cb = GoalGANCallback(n_goals=20, steps_per_iteration=128, n_rollouts=1, gan_iterations=5,
-                         init_gan_iterations=5, init_episodes=1, seed=0)
+    cb = GoalGANCallback(method=dict(name="goalgan", gan_iterations=5, init_gan_iterations=5, init_episodes=1),
+                         labeler={"name": "rollouts", "n_rollouts": 1}, n_goals=20, steps_per_iteration=128, seed=0,
+                         preset="paper")
     model.learn(512, callback=cb)
     lines = (tmp_path / "progress.csv").read_text().splitlines()
     header = lines[0].split(",")
@@ -159,6 +160,6 @@ def test_predictor_labels_cost_no_env_steps_and_rollouts_score_it(tmp_path):
 
 
 def test_predictor_label_source_needs_no_rollouts():
-    GoalGANCallback(label_source="predictor", n_rollouts=0)
+    GoalGANCallback(labeler="predictor", preset="paper")
     with pytest.raises(ValueError, match="n_rollouts"):
-        GoalGANCallback(label_source="rollouts", n_rollouts=0)
+        GoalGANCallback(labeler={"name": "rollouts", "n_rollouts": 0}, preset="paper")

@@ -21,8 +21,9 @@ CONFIGS = os.path.join(ROOT, "zoo_configs")
 PM2 = "sb3_goalgan/PointMass2D-v0"
 PM2_DIR = PM2.replace("/", "-")
 TINY_CURRICULUM = (
-    "callback:[{'sb3_goalgan.zoo.callbacks.GoalGANCallback': dict(n_goals=10, steps_per_iteration=200, n_rollouts=1,"
-    " label_source='both', gan_iterations=5, init_gan_iterations=5, init_episodes=2)},"
+    "callback:[{'sb3_goalgan.zoo.callbacks.GoalGANCallback': dict(n_goals=10, steps_per_iteration=200,"
+    " labeler=dict(name='both', n_rollouts=1),"
+    " method=dict(name='goalgan', gan_iterations=5, init_gan_iterations=5, init_episodes=2))},"
     " {'sb3_goalgan.zoo.callbacks.CoverageEvalCallback': dict(eval_freq=200)}]"
 )
 TRPO = ["--algo", "trpo", "--env", PM2, "-conf", f"{CONFIGS}/goalgan_trpo.yml", "--verbose", "0"]

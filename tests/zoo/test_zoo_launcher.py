@@ -19,8 +19,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 CONFIGS = os.path.join(ROOT, "zoo_configs")
 PM2 = "sb3_goalgan/PointMass2D-v0"
 TINY_CURRICULUM = (
-    "callback:[{'sb3_goalgan.zoo.callbacks.GoalGANCallback': dict(n_goals=10, steps_per_iteration=200, n_rollouts=1,"
-    " label_source='both', gan_iterations=5, init_gan_iterations=5, init_episodes=2)},"
+    "callback:[{'sb3_goalgan.zoo.callbacks.GoalGANCallback': dict(n_goals=10, steps_per_iteration=200,"
+    " labeler=dict(name='both', n_rollouts=1),"
+    " method=dict(name='goalgan', gan_iterations=5, init_gan_iterations=5, init_episodes=2))},"
     " {'sb3_goalgan.zoo.callbacks.CoverageEvalCallback': dict(eval_freq=200)}]"
 )
 

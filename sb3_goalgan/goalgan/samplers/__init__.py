@@ -5,7 +5,14 @@ lists them in the paper's order (``goalgan``, ``fit_all``, ``uniform``, ``unifor
 ``oracle``), then any registered later: ``mega``, the modern baseline MEGA (Pitis et al., ICML 2020).
 """
 
-from sb3_goalgan.goalgan.samplers.base import SAMPLERS, GoalSampler, make_sampler, register_sampler, sampler_class
+from sb3_goalgan.goalgan.samplers.base import (
+    SAMPLERS,
+    GoalSampler,
+    make_sampler,
+    register_sampler,
+    sampler_class,
+    switch_method,
+)
 from sb3_goalgan.goalgan.samplers.fit_all import FitAllSampler
 from sb3_goalgan.goalgan.samplers.goalgan import GoalGANSampler
 from sb3_goalgan.goalgan.samplers.mega import MegaSampler
@@ -36,4 +43,5 @@ __all__ = [
     "registered_methods",
     "register_sampler",
     "sampler_class",
+    "switch_method",
 ]

@@ -3,60 +3,67 @@
 Florensa et al. (ICML 2018), Sec. 4 and 5, compare Goal GAN with baselines that differ only in *how the next goal
 set is chosen*: the labelling, the goal buffer, the env-step accounting and the logging of
 :class:`~sb3_goalgan.goalgan.callback.GoalGANCallback` are shared. Each method is one :class:`GoalSampler`
-subclass registered under its name; ``GoalGANCallback(method=name)`` builds it. A new method is one small module
-that subclasses :class:`GoalSampler`, decorates it with :func:`register_sampler` and is imported by
-:mod:`sb3_goalgan.goalgan.samplers`.
+subclass registered under its name, which owns the method's own settings (``MegaSampler(n_candidates=...)``);
+``GoalGANCallback(method=spec)`` builds it from a name, a dict ``{"name": ..., **kwargs}`` or an instance
+(:mod:`~sb3_goalgan.goalgan.parts`). A new method is one small module that subclasses :class:`GoalSampler`,
+decorates it with :func:`register_sampler` and is imported by :mod:`sb3_goalgan.goalgan.samplers`.
+
+A sampler sees the curriculum through its :class:`~sb3_goalgan.goalgan.context.CurriculumContext` (goal space, random
+generator, goal buffer, GAN, rollout functions), never the callback.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
-from sb3_goalgan.goalgan.frontier import into_box
-
-if TYPE_CHECKING:
-    from sb3_goalgan.goalgan.callback import GoalGANCallback
-
-#: Registered methods by name, in registration order.
-SAMPLERS: dict[str, type[GoalSampler]] = {}
+from sb3_goalgan.goalgan.context import CurriculumContext
+from sb3_goalgan.goalgan.frontier import OUT_OF_BOUNDS, into_box
+from sb3_goalgan.goalgan.parts import Part, PartSpec, Registry, parse_spec
 
 
-class GoalSampler:
+class GoalSampler(Part):
     """How one curriculum method chooses its goals.
 
-    The sampler reads the callback's shared pieces (``callback.adapter``, ``callback.rng``, ``callback.buffer``,
-    ``callback.gan``, its kwargs) and keeps any state of its own in :meth:`state_dict`.
-
-    :param callback: the curriculum that owns this sampler
+    The keyword arguments of a subclass are its settings (stored as attributes of the same name, so that
+    :meth:`~sb3_goalgan.goalgan.parts.Part.config` rebuilds it); the curriculum's shared pieces come from the context
+    given to :meth:`attach`. Any state of its own goes into :meth:`state_dict`.
     """
 
-    #: Name in the registry (the callback's ``method``).
-    name: ClassVar[str] = ""
-    #: Whether this method chooses goals by their difficulty labels (Sec. 4.1): it is then labelled from the
-    #: callback's ``label_source``; otherwise from its training episodes alone (free, for the logs), so that no
+    #: Whether this method chooses goals by their difficulty labels (Sec. 4.1): it is then labelled by the
+    #: callback's labeler; otherwise from its training episodes alone (free, for the logs), so that no
     #: baseline pays env steps for labelling rollouts it does not use.
     uses_labels: ClassVar[bool] = False
-    #: Whether the method needs ``n_rollouts >= 1`` whatever the label source (it estimates success itself).
-    needs_rollouts: ClassVar[bool] = False
     #: Reward imposed on the training envs (``"l2"`` for the paper's uniform + L2 baseline); None keeps theirs.
     reward_type: ClassVar[str | None] = None
-    #: Whether the callback's stall rule (``stall_patience``) may replace this method's goals when GOID goals
-    #: run out: only for the methods that follow the policy's frontier (the GAN ones), not for fixed baselines.
+    #: Whether the stall and frontier guards may replace this method's goals: only for the methods that follow
+    #: the policy's frontier (the GAN ones), not for fixed baselines.
     follows_frontier: ClassVar[bool] = False
+    #: How noisy goals past the goal box are brought back (the GAN samplers take it as an argument).
+    out_of_bounds: str = "clip"
+    #: De-duplication distance of the GOID goal buffer (the GAN samplers take it as an argument).
+    coll_eps: float = 0.3
 
-    def __init__(self, callback: GoalGANCallback):
-        self.callback = callback
+    def __init__(self) -> None:
+        self.ctx: CurriculumContext | None = None
 
-    @classmethod
-    def check_kwargs(cls, callback: GoalGANCallback) -> None:
-        """Raise ``ValueError`` if the callback's kwargs do not suit this method (called at construction)."""
-        if cls.needs_rollouts and callback.n_rollouts < 1:
-            raise ValueError(f"method {cls.name!r} estimates success with rollouts: it needs n_rollouts >= 1")
+    def attach(self, ctx: CurriculumContext) -> None:
+        """Give the sampler the curriculum's context (once, when the callback is built)."""
+        self.ctx = ctx
+
+    @property
+    def context(self) -> CurriculumContext:
+        if self.ctx is None:
+            raise RuntimeError(f"{type(self).__name__} is not attached to a curriculum")
+        return self.ctx
+
+    def check(self, n_goals: int) -> None:
+        """Raise ``ValueError`` if the sampler's settings do not suit goal sets of ``n_goals``."""
 
     def setup(self) -> None:
-        """Build what needs the goal space (``callback.adapter`` is set); called once per callback."""
+        """Build what needs the goal space (``context.adapter`` is set); called once per callback."""
 
     def initialise(self) -> None:
         """Before the first goal set of a fresh run (e.g. fit the GAN to goals the untrained policy reaches)."""
@@ -76,24 +83,25 @@ class GoalSampler:
 
     def candidates(self, n: int, noise_std: float) -> np.ndarray:
         """``n`` candidate goals pushed past this method's own goals: :meth:`sample` plus Gaussian noise of
-        ``noise_std`` goal-space half-widths, brought into the goal box (:meth:`into_box`). The callback's stall
-        rule keeps those the success model rates GOID."""
+        ``noise_std`` goal-space half-widths, brought into the goal box (:meth:`into_box`). The stall guard keeps
+        those the labeler rates GOID."""
         return self.into_box(self.perturbed(self.sample(n), noise_std))
 
     def perturbed(self, goals: np.ndarray, noise_std: float, scale: np.ndarray | None = None) -> np.ndarray:
-        """``goals`` plus Gaussian noise (from ``callback.rng``) of ``noise_std`` units of ``scale`` per dimension
-        (default: the goal-space half-width), not yet brought into the box: the one way every sampler and the
-        callback's pushes put goals past the ones they start from."""
-        cb = self.callback
+        """``goals`` plus Gaussian noise (from the context's generator) of ``noise_std`` units of ``scale`` per
+        dimension (default: the goal-space half-width), not yet brought into the box: the one way every sampler and
+        guard puts goals past the ones they start from."""
+        ctx = self.context
         if scale is None:
-            scale = 0.5 * (cb.adapter.goal_high - cb.adapter.goal_low)
-        return goals + cb.rng.normal(size=goals.shape).astype(np.float32) * noise_std * scale
+            scale = ctx.half_width
+        return goals + ctx.rng.normal(size=goals.shape).astype(np.float32) * noise_std * scale
 
     def into_box(self, goals: np.ndarray) -> np.ndarray:
-        """Noisy ``goals`` brought back into the goal box as the callback's ``out_of_bounds`` says (clipped onto
-        its faces, or reflected inside: :func:`~sb3_goalgan.goalgan.frontier.into_box`)."""
-        cb = self.callback
-        return into_box(goals, cb.adapter.goal_low, cb.adapter.goal_high, cb.out_of_bounds)
+        """Noisy ``goals`` brought back into the goal box as :attr:`out_of_bounds` says (clipped onto its faces, or
+        reflected inside: :func:`~sb3_goalgan.goalgan.frontier.into_box`)."""
+        adapter = self.context.adapter
+        assert adapter is not None
+        return into_box(goals, adapter.goal_low, adapter.goal_high, self.out_of_bounds)
 
     def state_dict(self) -> dict[str, Any]:
         """The sampler's own state (shared pieces such as the GAN and the buffer are saved by the callback)."""
@@ -103,26 +111,52 @@ class GoalSampler:
         """Restore :meth:`state_dict`."""
 
 
+def check_out_of_bounds(out_of_bounds: str) -> None:
+    if out_of_bounds not in OUT_OF_BOUNDS:
+        raise ValueError(f"unknown out_of_bounds {out_of_bounds!r}; choose one of {OUT_OF_BOUNDS}")
+
+
+#: The registered methods.
+REGISTRY: Registry[GoalSampler] = Registry("method", GoalSampler)
+#: Registered methods by name, in registration order.
+SAMPLERS: dict[str, type[GoalSampler]] = REGISTRY.classes
+
+
 def register_sampler(cls: type[GoalSampler]) -> type[GoalSampler]:
     """Class decorator: register ``cls`` under ``cls.name``."""
-    if not cls.name:
-        raise ValueError(f"{cls.__name__} has no name")
-    if cls.name in SAMPLERS and SAMPLERS[cls.name] is not cls:
-        raise ValueError(f"a goal sampler named {cls.name!r} is already registered ({SAMPLERS[cls.name].__name__})")
-    SAMPLERS[cls.name] = cls
-    return cls
+    return REGISTRY.register(cls)
 
 
-def sampler_class(method: str) -> type[GoalSampler]:
-    """The registered class of ``method``.
+def sampler_class(method: PartSpec) -> type[GoalSampler]:
+    """The registered class of the method ``method`` names.
 
     :raises ValueError: unknown method
     """
-    if method not in SAMPLERS:
-        raise ValueError(f"unknown method {method!r}; choose one of {tuple(SAMPLERS)}")
-    return SAMPLERS[method]
+    if isinstance(method, GoalSampler):
+        return type(method)
+    return REGISTRY.get(REGISTRY.name_of(method))
 
 
-def make_sampler(method: str, callback: GoalGANCallback) -> GoalSampler:
-    """Build the registered sampler of ``method`` for ``callback``."""
-    return sampler_class(method)(callback)
+def make_sampler(method: PartSpec) -> GoalSampler:
+    """The sampler of a method spec: a name, ``{"name": ..., **kwargs}`` or an instance.
+
+    :raises ValueError: unknown method or argument (with the closest valid one)
+    """
+    return REGISTRY.build(method)
+
+
+def switch_method(spec: PartSpec | None, method: str) -> PartSpec:
+    """The spec of ``method`` that keeps the settings of ``spec`` (a spec of the same or another method) which
+    ``method``'s class takes: how a config written for one method runs another (``--goal-method``, a suite's
+    baselines), e.g. ``init_episodes`` and the GAN's schedule carry over from ``goalgan`` to ``fit_all``.
+
+    :raises ValueError: unknown ``method``
+    """
+    cls = REGISTRY.get(method)
+    if spec is None:
+        return method
+    name, kwargs = parse_spec(spec, "method")
+    if name == method:
+        return spec if isinstance(spec, (str, Mapping)) else {"name": name, **kwargs}
+    kept = {k: v for k, v in kwargs.items() if k in cls.parameters()}
+    return {"name": method, **kept} if kept else method

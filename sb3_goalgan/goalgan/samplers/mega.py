@@ -9,14 +9,11 @@ removes candidates it rates unreachable from the start state (Sec. 5, "we use th
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sb3_goalgan.goalgan.samplers.base import GoalSampler, register_sampler
-
-if TYPE_CHECKING:
-    from sb3_goalgan.goalgan.callback import GoalGANCallback
 
 
 def gaussian_kde_log_density(points: np.ndarray, samples: np.ndarray, bandwidth: float) -> np.ndarray:
@@ -96,16 +93,16 @@ class MegaSampler(GoalSampler):
        policy (env steps counted, as Goal GAN's initial fit, Sec. 4.3), which give the first goal set, while the
        replay buffer is still empty. The wrapper's episode records hold desired goals, not achieved ones: they are
        not used. With no achieved goal at all (``init_episodes=0``), the first set is uniform in the goal box;
-    2. *density*: a Gaussian KDE with bandwidth ``mega_bandwidth`` fitted to ``mega_kde_samples`` achieved goals
+    2. *density*: a Gaussian KDE with bandwidth ``bandwidth`` fitted to ``kde_samples`` achieved goals
        drawn with replacement, standardised by their mean and standard deviation (mrl's ``RawKernelDensity``: the
        bandwidth is relative to the achieved goals' spread, so one value suits every goal space);
-    3. *candidates*: ``mega_n_candidates`` achieved goals drawn without replacement (as many as there are, if
+    3. *candidates*: ``n_candidates`` achieved goals drawn without replacement (as many as there are, if
        fewer), scored by the KDE;
     4. *value cutoff*: the critic's value of each candidate from a start state of the label env (a fresh reset:
        no env step): ``min_i Q_i(s0, pi(s0, g), g)`` with the deterministic action for actor-critic off-policy
        learners (SAC, TD3; TQC: the quantiles' mean), ``V(s0, g)`` for on-policy actor-critics (PPO, TRPO); a
-       learner with neither (DQN) gets no cutoff. Candidates below ``mega_value_cutoff`` or the
-       ``mega_value_quantile`` quantile of the candidates' values are dropped (used only if too few remain);
+       learner with neither (DQN) gets no cutoff. Candidates below ``value_cutoff`` or the
+       ``value_quantile`` quantile of the candidates' values are dropped (used only if too few remain);
     5. *selection*: the ``n`` lowest-density remaining candidates, clipped to the goal box. mrl takes the argmin
        of density per env and episode; here the callback sets one goal set per iteration and every episode draws a
        goal from it uniformly, so the ``n`` lowest-density candidates make every episode's goal one of the rarest
@@ -121,35 +118,60 @@ class MegaSampler(GoalSampler):
     Logged: ``curriculum/mega_log_density_mean`` (chosen goals), ``curriculum/mega_candidate_log_density_mean``,
     ``curriculum/mega_value_kept_fraction`` (candidates that passed the cutoff; NaN without a critic) and
     ``curriculum/mega_achieved_goals`` (how many achieved goals the density is estimated from).
+
+    :param n_candidates: achieved goals drawn as candidates each outer iteration, of which the ``n_goals`` of lowest
+        density are chosen (mrl: 500 per env and episode); at least ``n_goals``
+    :param kde_samples: achieved goals the Gaussian kernel density estimate is fitted to (mrl: 10000)
+    :param bandwidth: the KDE's bandwidth on achieved goals standardised by their mean and standard deviation
+        (mrl: 0.1)
+    :param value_cutoff: candidates whose critic value from the start state is below this are dropped as
+        unreachable (mrl's ``cutoff``, here fixed, in the learner's return units); None: no absolute cutoff
+    :param value_quantile: candidates whose critic value is below this quantile of the candidates' values are
+        dropped too (a cutoff that needs no knowledge of the reward scale); 0: none
+    :param init_episodes: episodes of the untrained policy whose achieved goals give the first goal set (env steps
+        counted); 0: the first set is uniform in the goal box
     """
 
     name = "mega"
     #: Capacity of the on-policy achieved-goal bank (first in, first out).
     bank_size: int = 100_000
 
-    def __init__(self, callback: GoalGANCallback):
-        super().__init__(callback)
+    def __init__(
+        self,
+        n_candidates: int = 500,
+        kde_samples: int = 10_000,
+        bandwidth: float = 0.1,
+        value_cutoff: float | None = None,
+        value_quantile: float = 0.25,
+        init_episodes: int = 10,
+    ):
+        super().__init__()
+        if n_candidates < 1 or kde_samples < 1 or not bandwidth > 0:
+            raise ValueError(f"method 'mega' needs n_candidates >= 1, kde_samples >= 1 and bandwidth > 0, got "
+                             f"{n_candidates}, {kde_samples} and {bandwidth}")
+        if not 0.0 <= value_quantile < 1.0:
+            raise ValueError(f"method 'mega': value_quantile must be in [0, 1), got {value_quantile}")
+        if init_episodes < 0:
+            raise ValueError(f"method 'mega': init_episodes must be >= 0, got {init_episodes}")
+        self.n_candidates = int(n_candidates)
+        self.kde_samples = int(kde_samples)
+        self.bandwidth = float(bandwidth)
+        self.value_cutoff = None if value_cutoff is None else float(value_cutoff)
+        self.value_quantile = float(value_quantile)
+        self.init_episodes = int(init_episodes)
         self.bank: np.ndarray | None = None
 
-    @classmethod
-    def check_kwargs(cls, callback: GoalGANCallback) -> None:
-        super().check_kwargs(callback)
-        if callback.mega_n_candidates < callback.n_goals:
-            raise ValueError(
-                f"method 'mega' chooses n_goals={callback.n_goals} of mega_n_candidates={callback.mega_n_candidates} "
-                "candidates: need mega_n_candidates >= n_goals"
-            )
-        if callback.mega_kde_samples < 1 or not callback.mega_bandwidth > 0:
-            raise ValueError("method 'mega' needs mega_kde_samples >= 1 and mega_bandwidth > 0")
-        if not 0.0 <= callback.mega_value_quantile < 1.0:
-            raise ValueError(f"mega_value_quantile must be in [0, 1), got {callback.mega_value_quantile}")
+    def check(self, n_goals: int) -> None:
+        if self.n_candidates < n_goals:
+            raise ValueError(f"method 'mega' chooses n_goals={n_goals} of n_candidates={self.n_candidates} "
+                             "candidates: need n_candidates >= n_goals")
 
     # -- achieved goals ---------------------------------------------------------------------------------------------
     def setup(self) -> None:
-        cb = self.callback
+        ctx = self.context
         if self.bank is None:
-            self.bank = np.zeros((0, cb.adapter.goal_dim), dtype=np.float32)
-        model = cb.model
+            self.bank = np.zeros((0, ctx.adapter.goal_dim), dtype=np.float32)
+        model = ctx.model
         buffer = getattr(model, "replay_buffer", None)
         if buffer is None:
             buffer = getattr(model, "rollout_buffer", None)
@@ -167,19 +189,19 @@ class MegaSampler(GoalSampler):
 
     def _replay_buffer(self) -> Any | None:
         """The learner's replay buffer when it holds a transition, else None."""
-        buffer = getattr(self.callback.model, "replay_buffer", None)
+        buffer = getattr(self.context.model, "replay_buffer", None)
         if buffer is None or (not buffer.full and buffer.pos == 0):
             return None
         return buffer
 
     def _add_to_bank(self, achieved: np.ndarray) -> None:
         assert self.bank is not None
-        achieved = np.asarray(achieved, dtype=np.float32).reshape(-1, self.callback.adapter.goal_dim)
+        achieved = np.asarray(achieved, dtype=np.float32).reshape(-1, self.context.adapter.goal_dim)
         self.bank = np.concatenate([self.bank, achieved])[-self.bank_size :]
 
     def _draw(self, k: int, replace: bool) -> np.ndarray:
         """``k`` achieved goals (fewer, without replacement, if there are fewer), from the replay buffer or the bank."""
-        cb = self.callback
+        ctx = self.context
         buffer = self._replay_buffer()
         if buffer is None:
             assert self.bank is not None
@@ -188,8 +210,8 @@ class MegaSampler(GoalSampler):
             rows = buffer.buffer_size if buffer.full else buffer.pos
             total = rows * buffer.n_envs
         if total == 0:
-            return np.zeros((0, cb.adapter.goal_dim), dtype=np.float32)
-        idx = cb.rng.integers(total, size=k) if replace else cb.rng.choice(total, size=min(k, total), replace=False)
+            return np.zeros((0, ctx.adapter.goal_dim), dtype=np.float32)
+        idx = ctx.rng.integers(total, size=k) if replace else ctx.rng.choice(total, size=min(k, total), replace=False)
         if buffer is None:
             return self.bank[idx]
         return buffer.observations["achieved_goal"][idx // buffer.n_envs, idx % buffer.n_envs].reshape(len(idx), -1)
@@ -203,13 +225,13 @@ class MegaSampler(GoalSampler):
         return (buffer.buffer_size if buffer.full else buffer.pos) * buffer.n_envs
 
     def initialise(self) -> None:
-        cb = self.callback
-        if cb.init_episodes > 0:
-            self._add_to_bank(cb._achieved_goals_of_current_policy(cb.init_episodes))
+        ctx = self.context
+        if self.init_episodes > 0:
+            self._add_to_bank(ctx.achieved_goals(self.init_episodes))
 
     def update(self, goals: np.ndarray, labels: np.ndarray) -> dict[str, float]:
         """On-policy learners: add the achieved goals of the last rollout to the bank (once per outer iteration)."""
-        model = self.callback.model
+        model = self.context.model
         rollout = getattr(model, "rollout_buffer", None)
         if getattr(model, "replay_buffer", None) is None and rollout is not None and rollout.full:
             achieved = np.asarray(rollout.observations["achieved_goal"], dtype=np.float32)
@@ -227,28 +249,28 @@ class MegaSampler(GoalSampler):
         and standard deviation (+ 1e-4, as mrl)."""
         mean = kde_samples.mean(axis=0)
         std = kde_samples.std(axis=0) + 1e-4
-        return gaussian_kde_log_density((points - mean) / std, (kde_samples - mean) / std, self.callback.mega_bandwidth)
+        return gaussian_kde_log_density((points - mean) / std, (kde_samples - mean) / std, self.bandwidth)
 
     def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
         """The critic's value of pursuing each goal from a start state of the label env (a reset, no env step):
-        :meth:`GoalGANCallback.goal_values <sb3_goalgan.goalgan.GoalGANCallback.goal_values>`."""
-        return self.callback.goal_values(goals)
+        the context's ``goal_values``."""
+        return self.context.goal_values(goals)
 
     def sample(self, n: int) -> np.ndarray:
-        cb = self.callback
-        kde_samples = self._draw(cb.mega_kde_samples, replace=True)
-        cb.logger.record("curriculum/mega_achieved_goals", self.n_achieved())
+        ctx = self.context
+        kde_samples = self._draw(self.kde_samples, replace=True)
+        ctx.record("curriculum/mega_achieved_goals", self.n_achieved())
         if len(kde_samples) == 0:  # nothing achieved yet (init_episodes=0 and an empty buffer)
-            return cb.adapter.sample_uniform(cb.rng, n)
-        candidates = self._draw(cb.mega_n_candidates, replace=False).astype(np.float64)
+            return ctx.adapter.sample_uniform(ctx.rng, n)
+        candidates = self._draw(self.n_candidates, replace=False).astype(np.float64)
         log_density = self.log_density(candidates, kde_samples.astype(np.float64))
-        use_cutoff = cb.mega_value_cutoff is not None or cb.mega_value_quantile > 0
+        use_cutoff = self.value_cutoff is not None or self.value_quantile > 0
         values = self.goal_values(candidates.astype(np.float32)) if use_cutoff else None
-        chosen, keep = select_low_density(log_density, n, values, cb.mega_value_cutoff, cb.mega_value_quantile)
-        cb.logger.record("curriculum/mega_log_density_mean", float(log_density[chosen].mean()))
-        cb.logger.record("curriculum/mega_candidate_log_density_mean", float(log_density.mean()))
-        cb.logger.record("curriculum/mega_value_kept_fraction", float(keep.mean()) if values is not None else np.nan)
-        goals = np.clip(candidates[chosen], cb.adapter.goal_low, cb.adapter.goal_high)
+        chosen, keep = select_low_density(log_density, n, values, self.value_cutoff, self.value_quantile)
+        ctx.record("curriculum/mega_log_density_mean", float(log_density[chosen].mean()))
+        ctx.record("curriculum/mega_candidate_log_density_mean", float(log_density.mean()))
+        ctx.record("curriculum/mega_value_kept_fraction", float(keep.mean()) if values is not None else np.nan)
+        goals = np.clip(candidates[chosen], ctx.adapter.goal_low, ctx.adapter.goal_high)
         return goals.astype(np.float32)
 
     # -- persistence ------------------------------------------------------------------------------------------------

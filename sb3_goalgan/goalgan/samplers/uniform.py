@@ -14,4 +14,4 @@ class UniformSampler(GoalSampler):
     name = "uniform"
 
     def sample(self, n: int) -> np.ndarray:
-        return self.callback.adapter.sample_uniform(self.callback.rng, n)
+        return self.context.adapter.sample_uniform(self.context.rng, n)

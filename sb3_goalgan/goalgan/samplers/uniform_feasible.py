@@ -15,4 +15,4 @@ class UniformFeasibleSampler(GoalSampler):
     name = "uniform_feasible"
 
     def sample(self, n: int) -> np.ndarray:
-        return self.callback.adapter.sample_feasible(self.callback.rng, n)
+        return self.context.adapter.sample_feasible(self.context.rng, n)
