@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import inspect
+import textwrap
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -101,9 +102,10 @@ def check_keys(kwargs: Any, target: Any, what: str, where: str, passed: frozense
         close = difflib.get_close_matches(str(key), sorted(known), n=1, cutoff=0.6)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         lines.append(f"  unknown key {key!r}{hint}")
-    valid = ", ".join(sorted(known))
     name = getattr(target, "__name__", str(target))
-    raise YamlKeyError(f"{where}: {what}:\n" + "\n".join(lines) + f"\n  valid keys of {name}: {valid}")
+    valid = textwrap.fill(f"valid keys of {name}: " + ", ".join(sorted(known)), width=116, initial_indent="  ",
+                          subsequent_indent="    ")
+    raise YamlKeyError(f"{where}: {what}:\n" + "\n".join(lines) + "\n" + valid)
 
 
 def _class_by_name(name: str) -> Any:

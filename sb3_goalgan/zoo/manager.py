@@ -151,7 +151,8 @@ class GoalExperimentManager(ExperimentManager):
 
             from stable_baselines3.common.utils import configure_logger
 
-            name = inspect.signature(model.learn).parameters["tb_log_name"].default
+            # The learner's own default run name (goalGAIL's None means its class name, as SB3's "SAC" / "TRPO").
+            name = inspect.signature(model.learn).parameters["tb_log_name"].default or type(model).__name__
             model.set_logger(configure_logger(self.verbose, self.tensorboard_log, name, reset_num_timesteps=True))
         return super().learn(_ContinuedModel(model))
 
