@@ -63,18 +63,9 @@ class Guard(Part):
     frontier_only: ClassVar[bool] = True
 
     def __init__(self) -> None:
-        self.ctx: CurriculumContext | None = None
+        self.ctx = None
         #: This iteration's values, logged as ``curriculum/<key>`` (and kept in the label history).
         self.stats: dict[str, float] = {}
-
-    def attach(self, ctx: CurriculumContext) -> None:
-        self.ctx = ctx
-
-    @property
-    def context(self) -> CurriculumContext:
-        if self.ctx is None:
-            raise RuntimeError(f"{type(self).__name__} is not attached to a curriculum")
-        return self.ctx
 
     def setup(self) -> None:
         """Build what needs the goal space (``context.adapter`` is set); called once per callback."""

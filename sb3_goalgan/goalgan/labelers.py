@@ -27,7 +27,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sb3_goalgan.goalgan.context import CurriculumContext
 from sb3_goalgan.goalgan.critic_labels import PlattCalibration, has_critic
 from sb3_goalgan.goalgan.labels import success_per_goal
 from sb3_goalgan.goalgan.parts import Part, PartSpec, Registry, check_keys
@@ -51,21 +50,12 @@ class Labeler(Part):
         valid = tuple(p for p in inspect.signature(KernelSuccessModel).parameters if p not in ("goal_low", "goal_high"))
         check_keys(kwargs, valid, f"labeler {self.name!r}: success_model_kwargs")
         self.success_model_kwargs = kwargs
-        self.ctx: CurriculumContext | None = None
+        self.ctx = None
         self.success_model: KernelSuccessModel | None = None
         #: Whether the method labels by this source (else from its training episodes: the baselines).
         self.active = True
         #: The last estimate's statistics, logged as ``curriculum/<key>``.
         self.stats: dict[str, float] = {}
-
-    def attach(self, ctx: CurriculumContext) -> None:
-        self.ctx = ctx
-
-    @property
-    def context(self) -> CurriculumContext:
-        if self.ctx is None:
-            raise RuntimeError(f"{type(self).__name__} is not attached to a curriculum")
-        return self.ctx
 
     def setup(self, active: bool) -> None:
         """Build the success model (``context.adapter`` is set); ``active``: the method labels by this source."""

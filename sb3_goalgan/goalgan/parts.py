@@ -20,14 +20,31 @@ import copy
 import difflib
 import inspect
 from collections.abc import Mapping
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar
+
+if TYPE_CHECKING:
+    from sb3_goalgan.goalgan.context import CurriculumContext
 
 
 class Part:
-    """A part of the curriculum: a registered name and the keyword arguments it was built with (:meth:`config`)."""
+    """A part of the curriculum: a registered name, the keyword arguments it was built with (:meth:`config`) and the
+    curriculum's context (:meth:`attach`)."""
 
     #: Name in its registry (what a spec names).
     name: ClassVar[str] = ""
+    #: The curriculum's :class:`~sb3_goalgan.goalgan.context.CurriculumContext` (set by :meth:`attach`).
+    ctx: CurriculumContext | None = None
+
+    def attach(self, ctx: CurriculumContext) -> None:
+        """Give the part the curriculum's context (when the callback is built)."""
+        self.ctx = ctx
+
+    @property
+    def context(self) -> CurriculumContext:
+        """The context given to :meth:`attach`."""
+        if self.ctx is None:
+            raise RuntimeError(f"{type(self).__name__} is not attached to a curriculum")
+        return self.ctx
 
     @classmethod
     def parameters(cls) -> tuple[str, ...]:

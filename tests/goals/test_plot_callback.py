@@ -24,8 +24,9 @@ th.set_num_threads(1)
 PM2 = "sb3_goalgan/PointMass2D-v0"
 PACKAGE = pathlib.Path(sb3_goalgan.__file__).parent
 # 64-step rollouts, one outer iteration per rollout: 3 iterations in 192 steps, in a few seconds.
-TINY = dict(n_goals=10, steps_per_iteration=64, n_rollouts=1, gan_iterations=2, init_gan_iterations=2,
-            init_episodes=1, seed=0)
+TINY = dict(n_goals=10, steps_per_iteration=64, labeler={"name": "rollouts", "n_rollouts": 1},
+            method=dict(name="goalgan", gan_iterations=2, init_gan_iterations=2, init_episodes=1), preset="paper",
+            seed=0)
 
 
 def _model() -> TRPO:

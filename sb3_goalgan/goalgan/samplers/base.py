@@ -19,7 +19,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sb3_goalgan.goalgan.context import CurriculumContext
 from sb3_goalgan.goalgan.frontier import OUT_OF_BOUNDS, into_box
 from sb3_goalgan.goalgan.parts import Part, PartSpec, Registry, parse_spec
 
@@ -47,17 +46,7 @@ class GoalSampler(Part):
     coll_eps: float = 0.3
 
     def __init__(self) -> None:
-        self.ctx: CurriculumContext | None = None
-
-    def attach(self, ctx: CurriculumContext) -> None:
-        """Give the sampler the curriculum's context (once, when the callback is built)."""
-        self.ctx = ctx
-
-    @property
-    def context(self) -> CurriculumContext:
-        if self.ctx is None:
-            raise RuntimeError(f"{type(self).__name__} is not attached to a curriculum")
-        return self.ctx
+        self.ctx = None
 
     def check(self, n_goals: int) -> None:
         """Raise ``ValueError`` if the sampler's settings do not suit goal sets of ``n_goals``."""
