@@ -6,10 +6,13 @@ row, to name it."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+
+_sum = np.add.reduce
 
 
 class NonFiniteError(ValueError):
@@ -22,6 +25,17 @@ def all_finite(value: Any) -> bool:
     if arr.dtype.kind not in "fc":  # ints and bools are always finite; objects and strings are others' checks
         return True
     return bool(np.isfinite(arr).all())
+
+
+def maybe_all_finite(values: Iterable[Any]) -> bool:
+    """The fast path: ``True`` if every entry of every array of ``values`` is certainly finite (one sum per array:
+    a NaN or inf makes the sum non-finite). ``False`` means "check properly": also a sum of huge finite values
+    that overflows, which :func:`check_finite_values` then lets pass."""
+    isfinite = math.isfinite
+    for value in values:
+        if not isfinite(_sum(value, axis=None)):
+            return False
+    return True
 
 
 def first_nonfinite_row(value: Any) -> int:

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from sb3_goalgan.common.finite import check_finite_values
+from sb3_goalgan.common.finite import check_finite_values, maybe_all_finite
 from sb3_goalgan.demos.dataset import Demonstrations
 
 RELABEL_DONE_MODES = ("stored", "success")
@@ -175,6 +175,7 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         self.set_demonstrations(demonstrations)
         #: Calls of :meth:`add` so far (vec-env steps stored), named by the non-finite check.
         self.n_adds = 0
+        self._check_obs = True  # the next add's obs is a reset observation (not a checked next_obs)
         # Flat indices of the sampleable agent transitions (ep_length > 0), cached: SB3 rescans the whole
         # (buffer_size, n_envs) array on every sample, which dominates sampling for a 1e6 buffer.
         self._valid_indices: np.ndarray | None = None
@@ -187,7 +188,8 @@ class DemoHerReplayBuffer(HerReplayBuffer):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # (buffers pickled before these attributes existed)
-        super().__setstate__({"sample_hook": None, "batch_size_includes_demos": False, "n_adds": 0, **state})
+        super().__setstate__({"sample_hook": None, "batch_size_includes_demos": False, "n_adds": 0, "_check_obs": True,
+                              **state})
 
     def add(  # type: ignore[override]
         self,
@@ -198,16 +200,19 @@ class DemoHerReplayBuffer(HerReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        """SB3's ``add``, refusing non-finite observations, actions and rewards.
+        """SB3's ``add``, refusing non-finite observations and rewards.
 
         :raises NonFiniteError: naming the key (e.g. ``next_obs['achieved_goal']``, ``reward``), the env index and
             the step (the count of ``add`` calls of this buffer): stored, a NaN reaches the critic's targets and
             turns every weight into NaN within a few gradient steps
         """
-        isfinite = np.isfinite  # one reduction per array on the fast path; the message is built only on failure
-        if not (isfinite(reward).all() and isfinite(action).all() and all(isfinite(v).all() for v in obs.values())
-                and all(isfinite(v).all() for v in next_obs.values())):
-            values: dict[str, Any] = {"reward": reward, "action": action}
+        # Checked where they come from the env: the reward and next_obs every step, obs only when it is not the
+        # previous step's next_obs (the first add, and after an episode ended: a reset observation). One sum per
+        # array on the fast path; the message is built only when one fails.
+        check_obs = self._check_obs
+        self._check_obs = bool(np.any(done))
+        if not (maybe_all_finite((reward, *next_obs.values())) and (not check_obs or maybe_all_finite(obs.values()))):
+            values: dict[str, Any] = {"reward": reward}
             values.update({f"obs[{key!r}]": value for key, value in obs.items()})
             values.update({f"next_obs[{key!r}]": value for key, value in next_obs.items()})
             check_finite_values(type(self).__name__ + ".add", f"step {self.n_adds} (buffer row {self.pos})", values,

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_goalgan.common.finite import check_finite_values
+from sb3_goalgan.common.finite import check_finite_values, maybe_all_finite
 from sb3_goalgan.goals import make_adapter
 from sb3_goalgan.goals.base import GoalAdapter, check_goals, unwrapped_chain
 
@@ -146,8 +146,8 @@ class GoalCurriculumWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, info
 
     def _check_finite(self, obs: dict[str, Any], reward: Any) -> None:
-        """Raise NonFiniteError if an observation key or the reward is NaN / inf (one isfinite per key: cheap)."""
-        if (reward is None or math.isfinite(reward)) and all(np.isfinite(value).all() for value in obs.values()):
+        """Raise NonFiniteError if an observation key or the reward is NaN / inf (one sum per key: cheap)."""
+        if (reward is None or math.isfinite(reward)) and maybe_all_finite(obs.values()):
             return
         values = {f"observation[{key!r}]": value for key, value in obs.items()}
         if reward is not None:
