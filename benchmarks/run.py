@@ -570,8 +570,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--tag", default="", help="a variant: job names get <suite>-<tag>")
     parser.add_argument("--overrides", default="",
                         help='JSON of further overrides of the zoo entry ("learner", "curriculum", "wrapper", '
-                             '"coverage") or of the suite\'s "options", e.g. \'{"curriculum": {"label_source": '
-                             '"predictor"}}\' or \'{"options": {"n_eval": 10}}\'')
+                             '"coverage") or of the suite\'s "options", e.g. \'{"curriculum": {"labeler": '
+                             '"critic"}}\' or \'{"options": {"n_eval": 10}}\'')
     parser.add_argument("--workers", type=int, help="local processes (default: one per core)")
     parser.add_argument("--ray-address", help="Ray: 'auto', 'ray://host:10001', ... or 'local'")
     parser.add_argument("--ray-cpus-per-job", type=float, default=1.0)

@@ -162,6 +162,8 @@ class CurriculumRun:
             "curriculum_share_of_train_time": self.curriculum_seconds / train if (train := self.wall_seconds
                                                                                    - self.eval_seconds) else 0.0,
             "label_history": self.callback.label_history if self.callback is not None else [],
+            # What the curriculum ran with: its preset and the resolved sampler, labeler, guards and GAN settings.
+            "curriculum_settings": self.callback.settings if self.callback is not None else None,
             # Which goals the final policy misses: the per-goal map of the last coverage evaluation.
             "final_coverage_map": None if self.last_coverage is None else {
                 "goals": np.round(self.last_coverage.goals, 3).tolist(),

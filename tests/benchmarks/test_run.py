@@ -250,7 +250,7 @@ def test_curriculum_job_end_to_end(bench, tmp_path, capsys):
     assert zoo[:6] == ["python", "-m", "sb3_goalgan.zoo", "train", "--algo", "trpo"] and "n_steps:250" in zoo
     callbacks = ast.literal_eval(next(a for a in zoo if a.startswith("callback:"))[len("callback:"):])
     assert [next(iter(c.values()))["adapter_kwargs"] for c in callbacks] == [{"grid_spacing": 2.0}] * 2
-    assert next(iter(callbacks[0].values()))["method"] == "goalgan"
+    assert next(iter(callbacks[0].values()))["method"]["name"] == "goalgan"
     assert TrainingCheckpoint(paths["checkpoint"]).exists()  # kept: the job can be extended
     # The goal-space pictures (the option): one after every evaluation that follows an outer iteration.
     pictures = sorted(os.listdir(paths["pictures"]))

@@ -140,8 +140,18 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
         assert wrapper.reward_type == kwargs["reward_type"]
         curriculum = next(c for c in manager.callbacks if type(c).__name__ == "GoalGANCallback")
         assert curriculum.method == method == kwargs["method"]
+        settings = curriculum.settings  # the parts' resolved settings (each spec's keys as given)
         for key, value in kwargs["callback_kwargs"].items():
-            assert getattr(curriculum, key) == value, key
+            if key in ("method", "labeler"):
+                spec = {"name": value} if isinstance(value, str) else value
+                assert {k: settings[key][k] for k in spec} == spec, key
+            elif key == "guards":
+                resolved = {g["name"]: g for g in settings["guards"]}
+                specs = [{"name": g} if isinstance(g, str) else g for g in value]
+                assert len(resolved) == len(specs), key
+                assert all({k: resolved[g["name"]][k] for k in g} == g for g in specs), key
+            else:
+                assert getattr(curriculum, key) == value, key
         coverage = next(c for c in manager.callbacks if type(c).__name__ == "CoverageEvalCallback")
         assert coverage.eval_freq == SUITES[suite].eval_every and coverage.n_rollouts == kwargs["n_eval_rollouts"]
     finally:
