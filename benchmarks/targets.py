@@ -169,6 +169,10 @@ def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], t
 def with_issue_options(info: dict[str, Any]) -> bool:
     """Whether a Goal GAN job ran with the Goal GAN issue's curriculum (free graded labels, from the success model or
     the calibrated critic; stall push; goal replay: ``suites.PREDICTOR``) rather than an earlier setting."""
+    settings = info.get("curriculum_settings")
+    if settings:  # the resolved settings (jobs run since the curriculum's presets)
+        guards = {g["name"] for g in settings.get("guards", [])}
+        return settings["labeler"]["name"] in ("predictor", "critic") and {"stall", "replay"} <= guards
     kwargs = info.get("callback_kwargs") or {}
     return kwargs.get("label_source") in ("predictor", "critic") and bool(kwargs.get("stall_patience")) \
         and bool(kwargs.get("replay_old_fraction"))

@@ -155,3 +155,13 @@ def test_write_targets_reads_the_throughput_ratios(targets, tmp_path):
     assert "| #14 | peak memory vs SB3 DDPG + HER <= 1.2x | **not met** | 1.30x" in text
     with open(os.path.join(folder, "targets.json")) as f:
         assert len(json.load(f)) == len(verdicts)
+
+
+def test_issue_options_are_read_from_the_resolved_settings_or_an_earlier_jobs_keywords(targets):
+    from sb3_goalgan.goalgan import GoalGANCallback
+
+    preset = GoalGANCallback(method="goalgan", preset="off_policy_her").settings
+    assert targets.with_issue_options({"curriculum_settings": preset, "callback_kwargs": {}})
+    earlier = GoalGANCallback(labeler={"name": "both", "n_rollouts": 1}, guards=[], preset="off_policy_her").settings
+    assert not targets.with_issue_options({"curriculum_settings": earlier})
+    assert targets.with_issue_options({"callback_kwargs": PREDICTOR_KWARGS})  # a job JSON written before presets
