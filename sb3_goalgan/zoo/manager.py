@@ -92,7 +92,12 @@ class GoalExperimentManager(ExperimentManager):
         buffer_class = hyperparams.get("replay_buffer_class")
         if isinstance(buffer_class, str):
             hyperparams["replay_buffer_class"] = _buffer_class(buffer_class)
-        result = super()._preprocess_hyperparams(hyperparams)
+        try:
+            result = super()._preprocess_hyperparams(hyperparams)  # builds the YAML's callbacks
+        except (TypeError, ValueError) as exc:
+            # A bad value (or a part's unknown setting, which the part names with its closest valid one) of an entry
+            # that passed the checks above: say which file and entry.
+            raise checks.YamlKeyError(f"{source.where('callback')}: {type(exc).__name__}: {exc}") from exc
         from rl_zoo3.utils import ALGOS
 
         checks.check_learner_kwargs(ALGOS[self.algo], result[0], source)

@@ -59,6 +59,18 @@ def _shrink(value, sizes):
     return value
 
 
+def _tiny_method(spec):
+    """The curriculum's method spec (a name or ``{"name": ..., **settings}``) with the sampler's sizes shrunk, for
+    the settings its class takes (they merge with the preset's)."""
+    from sb3_goalgan.goalgan.samplers import sampler_class
+    from sb3_goalgan.zoo.checks import accepted_keywords
+
+    spec = {"name": spec} if isinstance(spec, str) else dict(spec)
+    known = accepted_keywords(sampler_class(spec["name"])) or set()
+    spec.update({key: size for key, size in CURRICULUM_SIZES.items() if key in known})
+    return spec
+
+
 def _tiny_callbacks(callbacks) -> list:
     from sb3_goalgan.zoo.checks import accepted_keywords
 
@@ -71,6 +83,8 @@ def _tiny_callbacks(callbacks) -> list:
         module = __import__(name.rsplit(".", 1)[0], fromlist=[cls_name])
         known = accepted_keywords(getattr(module, cls_name)) or set()
         kwargs.update({key: value for key, value in sizes.items() if key in known and key not in kwargs})
+        if cls_name == "GoalGANCallback":
+            kwargs["method"] = _tiny_method(kwargs.get("method", "goalgan"))
         tiny.append({name: kwargs})
     return tiny
 
