@@ -139,12 +139,14 @@ def _entry(job: Job) -> Any:
             if section != "options":
                 overrides.setdefault(section, {}).update(values)
     if suite.kind == "curriculum":
-        # The job's method, with the settings of the entry's (or the overrides') method spec that it takes.
+        # The job's method, with the settings it takes of the entry's method spec and the overrides' (an override
+        # of the same method merges its settings into the entry's).
+        from sb3_goalgan.goalgan.parts import merge_spec
         from sb3_goalgan.goalgan.samplers import switch_method
 
         curriculum = overrides.setdefault("curriculum", {})
-        curriculum["method"] = switch_method(curriculum.get("method", entry.curriculum_kwargs().get("method")),
-                                             job.method)
+        spec = merge_spec(entry.curriculum_kwargs().get("method"), curriculum.get("method"), "method")
+        curriculum["method"] = switch_method(spec, job.method)
         overrides.setdefault("coverage", {})["eval_freq"] = job.eval_every or suite.eval_every
     return entry.override(**overrides)
 
