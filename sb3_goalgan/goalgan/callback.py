@@ -189,6 +189,10 @@ class GoalGANCallback(BaseCallback):
         self._label_env_arg = label_env
         if label_env is not None and not isinstance(label_env, (gym.Env, str)):
             raise TypeError(f"GoalGANCallback: label_env must be a gym env, an env id or None, got {label_env!r}")
+        if adapter_kwargs is not None and not isinstance(adapter_kwargs, dict):
+            raise TypeError(f"GoalGANCallback: adapter_kwargs must be a dict or None, got {adapter_kwargs!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"GoalGANCallback: seed must be an integer >= 0 or None, got {seed!r}")
 
         self.context = CurriculumContext(rng=np.random.default_rng(seed), seed=seed, n_goals=0, r_min=r_min,
                                          r_max=r_max, gan_kwargs={}, verbose=verbose, record=self._record,

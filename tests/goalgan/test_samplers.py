@@ -114,3 +114,9 @@ def test_the_callback_has_at_most_twelve_parameters_and_names_bad_ones():
         GoalGANCallback(preset="papr")
     with pytest.raises(ValueError, match="guard 'stall' is given 2 times"):
         GoalGANCallback(guards=["stall", "stall"])
+    with pytest.raises(TypeError, match="guards must be a list"):
+        GoalGANCallback(guards="stall")
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        GoalGANCallback(seed=-1)
+    with pytest.raises(ValueError, match="goid_range"):
+        GoalGANCallback(goid_range=0.5)
