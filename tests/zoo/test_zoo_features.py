@@ -70,7 +70,18 @@ def test_goalgan_tensorboard_checkpoint_resume_enjoy_plots(tmp_path, capsys):
     # -i from the 200-step checkpoint: the curriculum (iteration, labelling steps) and the step counts go on.
     import torch as th
 
-    saved = th.load(curriculum_path(os.path.join(run1, "rl_model_200_steps.zip")), weights_only=False)
+    saved = th.load(curriculum_path(os.path.join(run1, "rl_model_200_steps.zip")), weights_only=True)
+    # A damaged curriculum beside the model stops -i naming the file (read by the curriculum's own load).
+    import shutil
+
+    os.makedirs(tmp_path / "damaged")
+    damaged = str(tmp_path / "damaged" / "model.zip")
+    shutil.copy(os.path.join(run1, "rl_model_200_steps.zip"), damaged)
+    with open(curriculum_path(damaged), "wb") as f:
+        f.write(b"not a torch file")
+    with pytest.raises(SystemExit, match=f"{curriculum_path(damaged)}: cannot read the curriculum"):
+        launcher.main(["train", *TRPO, "-n", "200", "--seed", "2", "-f", str(tmp_path / "damaged_logs"),
+                       "-i", damaged, *TINY_TRPO])
     capsys.readouterr()
     launcher.main(["train", *TRPO, "-n", "200", "--seed", "2", "-f", logs, "-tb", tb,
                    "-i", os.path.join(run1, "rl_model_200_steps.zip"), *TINY_TRPO])
@@ -79,7 +90,7 @@ def test_goalgan_tensorboard_checkpoint_resume_enjoy_plots(tmp_path, capsys):
     from sb3_goalgan.zoo.context import experiment
 
     assert experiment.continue_training
-    resumed = th.load(curriculum_path(os.path.join(run2, f"{PM2_DIR}.zip")), weights_only=False)
+    resumed = th.load(curriculum_path(os.path.join(run2, f"{PM2_DIR}.zip")), weights_only=True)
     assert resumed["iteration"] > saved["iteration"]
     assert resumed["curriculum_env_steps"] > saved["curriculum_env_steps"] > 0
     rows = read_results(os.path.join(run2, "coverage.csv"))
@@ -208,3 +219,87 @@ def test_goalgail_on_other_learners_trains_through_the_launcher(tmp_path, monkey
 
     model = LEARNERS[algo.split("_")[1]].load(f"logs/{algo}/FetchReach-v4_1/FetchReach-v4.zip", buffer_size=1)
     assert model.num_timesteps == 150 and model.mode == "goalgail" and model.discriminator is not None
+
+
+def test_experiment_manager_is_subclassed_not_patched():
+    """rl-zoo3's ExperimentManager keeps every method; train() builds the subclass; every patch is listed."""
+    import inspect
+
+    import rl_zoo3.train
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from sb3_goalgan.zoo import patches
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    before = dict(vars(ExperimentManager))
+    launcher.register()
+    launcher.register(demo_episodes=3)
+    assert dict(vars(ExperimentManager)) == before
+    assert rl_zoo3.train.ExperimentManager.func is GoalExperimentManager  # a partial: --demo-episodes
+    assert rl_zoo3.train.ExperimentManager.keywords == {"demo_episodes": 3}
+    overridden = {name for name in vars(GoalExperimentManager) if name in vars(ExperimentManager)}
+    assert {"setup_experiment", "learn", "save_trained_model", "create_callbacks"} <= overridden
+    functions = [name for name, f in vars(patches).items() if inspect.isfunction(f) and not name.startswith("_")]
+    assert len(functions) == 5 and all(f":func:`{name}`" in patches.__doc__ for name in functions)
+    from rl_zoo3 import __version__
+
+    assert __version__ in patches.CHECKED_RL_ZOO3  # the versions the patches were checked on: what CI installs
+
+
+def test_yaml_key_errors_name_file_entry_key_and_closest(tmp_path):
+    """A misspelled key of a copied goalgan_sac.yml, through the CLI: a short message, no traceback."""
+    with open(os.path.join(CONFIGS, "goalgan_sac.yml")) as f:
+        text = f.read()
+    assert "        n_goals: 20\n" in text
+    bad = tmp_path / "my_sac.yml"
+    bad.write_text(text.replace("        n_goals: 20\n", "        n_goalz: 20\n"))
+    out = subprocess.run([sys.executable, "-m", "sb3_goalgan.zoo", "train", "--algo", "sac", "--env",
+                          "PointMaze_UMaze-v3", "-conf", str(bad), "-f", str(tmp_path / "logs")],
+                         capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) <= 30, out.stderr
+    assert f"{bad}, entry 'PointMaze_UMaze-v3'" in lines[0] and "GoalGANCallback" in lines[0]
+    assert "unknown key 'n_goalz' (did you mean 'n_goals'?)" in out.stderr
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    # A callback's key (the coverage callback's own through **kwargs to its base class).
+    (["callback:[{'sb3_goalgan.zoo.callbacks.CoverageEvalCallback': dict(eval_freqq=10)}]"],
+     "CoverageEvalCallback:\n  unknown key 'eval_freqq' (did you mean 'eval_freq'?)"),
+    # An env wrapper's key.
+    (["env_wrapper:[{'sb3_goalgan.goalgan.GoalCurriculumWrapper': dict(reward_typ='negative_sparse')}]"],
+     "env_wrapper sb3_goalgan.goalgan.GoalCurriculumWrapper:\n  unknown key 'reward_typ' (did you mean 'reward_type"),
+    # A learner hyperparameter, from -params.
+    (["learning_startz:10"], "-params, entry 'sb3_goalgan/PointMass2D-v0': hyperparameters of SAC:\n"
+                              "  unknown key 'learning_startz' (did you mean 'learning_starts'?)"),
+    # The replay buffer's kwargs.
+    (["replay_buffer_kwargs:dict(n_sampled_goals=4)"],
+     "replay_buffer_kwargs of HerReplayBuffer:\n  unknown key 'n_sampled_goals' (did you mean 'n_sampled_goal'?)"),
+    # A curriculum part's setting: the part's own message, with the file and entry.
+    (["callback:[{'sb3_goalgan.zoo.callbacks.GoalGANCallback': dict(method=dict(name='goalgan', gan_iteration=2))}]"],
+     "-params, entry 'sb3_goalgan/PointMass2D-v0': ValueError: "),
+])
+def test_every_kwargs_dict_of_an_entry_is_checked(params, message, tmp_path):
+    with pytest.raises(SystemExit) as error:
+        launcher.main(["train", "--algo", "sac", "--env", PM2, "-conf", f"{CONFIGS}/goalgan_sac.yml", "-n", "10",
+                       "-f", str(tmp_path / "logs"), "--verbose", "0", "-params", *params])
+    assert message in str(error.value), str(error.value)
+    assert len(str(error.value).splitlines()) <= 30
+
+
+def test_launcher_value_errors_are_argparse_errors_and_help_comes_from_the_registries(capsys):
+    from sb3_goalgan.goalgan.samplers import registered_methods
+
+    for argv in (["train", "--demo-episodes", "0"], ["train", "--demo-episodes", "two"],
+                 ["train", "--goal-method", "unifrom"], ["enjoy", "--coverage-rollouts", "0"],
+                 ["enjoy", "--coverage", "--no-coverage"]):
+        with pytest.raises(SystemExit) as error:
+            launcher.main(argv)
+        assert error.value.code == 2, argv  # argparse's usage error
+    assert "argument --goal-method: invalid choice: 'unifrom'" in capsys.readouterr().err
+    text = launcher.train_parser().format_help()
+    assert "mega" in registered_methods() and all(method in text for method in registered_methods())
+    with open(os.path.join(CONFIGS, "README.md")) as f:
+        readme = f.read()
+    assert all(f"`{method}`" in readme for method in registered_methods())
