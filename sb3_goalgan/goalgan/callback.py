@@ -84,29 +84,25 @@ def check_gan_kwargs(gan_kwargs: dict[str, Any] | None) -> dict[str, Any]:
     return dict(gan_kwargs)
 
 
+def _map_leaves(value: Any, leaf: Callable[[Any], Any]) -> Any:
+    """``value`` with ``leaf`` applied to everything inside its dicts, lists and tuples."""
+    if isinstance(value, dict):
+        return {k: _map_leaves(v, leaf) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_map_leaves(v, leaf) for v in value)
+    return leaf(value)
+
+
 def _to_saved(value: Any) -> Any:
     """``value`` with every numpy array a tensor and every numpy scalar a Python number: what
     ``torch.load(weights_only=True)`` reads back without running code."""
-    if isinstance(value, np.ndarray):
-        return th.from_numpy(np.array(value))
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {k: _to_saved(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return type(value)(_to_saved(v) for v in value)
-    return value
+    return _map_leaves(value, lambda v: th.from_numpy(np.array(v)) if isinstance(v, np.ndarray)
+                       else v.item() if isinstance(v, np.generic) else v)
 
 
 def _from_saved(value: Any) -> Any:
     """The inverse of :func:`_to_saved`: tensors back to numpy arrays (not for the GAN's torch state)."""
-    if isinstance(value, th.Tensor):
-        return value.numpy()
-    if isinstance(value, dict):
-        return {k: _from_saved(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return type(value)(_from_saved(v) for v in value)
-    return value
+    return _map_leaves(value, lambda v: v.numpy() if isinstance(v, th.Tensor) else v)
 
 
 class GoalGANCallback(BaseCallback):
