@@ -207,6 +207,59 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, m
             assert zoo_model.gamma == 0.95
             assert zoo_model.policy_kwargs["n_critics"] == ours.policy_kwargs["n_critics"] == 2
         assert zoo_model.replay_buffer.n_sampled_goal == ours.replay_buffer.n_sampled_goal == 4
+        _assert_same_parameters_and_first_actions(zoo_model, ours)
+    finally:
+        zoo_model.env.close()
+        venv.close()
+
+
+def _assert_same_parameters_and_first_actions(zoo_model, ours) -> None:
+    """The zoo command's model and the benchmark harness's: the same weights and, from the first observations of
+    their own (equally seeded) envs, the same deterministic actions."""
+    import numpy as np
+
+    zoo_weights, our_weights = zoo_model.policy.state_dict(), ours.policy.state_dict()
+    assert zoo_weights.keys() == our_weights.keys()
+    for key, tensor in zoo_weights.items():
+        assert (tensor == our_weights[key]).all(), key
+    zoo_obs, our_obs = zoo_model.get_env().reset(), ours.get_env().reset()
+    for key, value in zoo_obs.items():
+        np.testing.assert_array_equal(value, our_obs[key], err_msg=key)
+    np.testing.assert_array_equal(zoo_model.predict(zoo_obs, deterministic=True)[0],
+                                  ours.predict(our_obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize(("suite", "env", "method"), [("pointmass", "sb3_goalgan/PointMass4D-v0", "goalgan"),
+                                                      ("umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan")])
+def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, method, tmp_path, monkeypatch):
+    """One entry, one seed: the model ``python -m sb3_goalgan.zoo train`` builds from a job's recorded command and
+    the one the benchmark harness trains have the same parameters and the same first actions."""
+    from stable_baselines3.common.utils import set_random_seed
+
+    from sb3_goalgan.experiments.curriculum import make_curriculum_env, make_learner
+    from sb3_goalgan.zoo import launcher
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    job = runner.Job(suite, env, method, 0)
+    algo = SUITES[suite].algo
+    entry = runner._entry(job)
+    if algo == "sac":
+        entry = entry.override(learner={"buffer_size": 1000})  # memory only
+    kwargs = run_kwargs_from_entry(entry, algo)
+    args, params = _params(zoo_command(algo, entry, 0, job.budget))
+    launcher.register()
+    monkeypatch.chdir(tmp_path)
+    set_random_seed(0)  # what rl-zoo3's train() does before building the manager
+    manager = GoalExperimentManager(argparse.Namespace(), algo, env, str(tmp_path / "logs"), eval_freq=-1,
+                                    hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]),
+                                    seed=0, verbose=0)
+    zoo_model, _ = manager.setup_experiment()
+    venv = make_curriculum_env(env, kwargs.get("n_envs", 1), 0, kwargs["env_kwargs"], kwargs["adapter_kwargs"],
+                               reward_type=kwargs["reward_type"])
+    ours = make_learner(kwargs["learner"], venv, 0, **kwargs["learner_kwargs"])
+    try:
+        assert type(zoo_model) is type(ours)
+        _assert_same_parameters_and_first_actions(zoo_model, ours)
     finally:
         zoo_model.env.close()
         venv.close()
