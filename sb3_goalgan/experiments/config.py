@@ -89,7 +89,7 @@ class ZooEntry:
         if not os.path.isfile(conf):
             raise FileNotFoundError(f"zoo config {conf} does not exist")
         with open(conf) as f:
-            config = yaml.load(f, Loader=yaml.UnsafeLoader)  # rl-zoo3's loader (!!float tags)
+            config = yaml.safe_load(f)  # what rl-zoo3 reads it with (!!float is a standard tag): no code runs
         if env_id in config:
             entry = config[env_id]
         elif "default" in config:

@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import ast
 import contextlib
-import copy
 import difflib
 import functools
 import io
@@ -151,14 +150,11 @@ def _read_option(argv: Sequence[str], *names: str) -> str | None:
 
 
 def load_config_entry(conf_file: str, env_id: str) -> dict[str, Any]:
-    """The hyperparameters rl-zoo3 would use for ``env_id`` in a YAML file (its entry, else ``default``)."""
-    with open(conf_file) as f:
-        config = yaml.safe_load(f)
-    if env_id in config:
-        return copy.deepcopy(config[env_id])
-    if "default" in config:
-        return copy.deepcopy(config["default"])
-    raise KeyError(f"{conf_file} has no entry for {env_id} (and no 'default')")
+    """The hyperparameters rl-zoo3 would use for ``env_id`` in a YAML file (its entry, else ``default``), read by
+    the one reader of the format (:class:`sb3_goalgan.experiments.config.ZooEntry`)."""
+    from sb3_goalgan.experiments.config import ZooEntry
+
+    return ZooEntry.load(conf_file, env_id).hyperparams
 
 
 def goal_method_override(conf_file: str, env_id: str, method: str) -> str:
@@ -383,6 +379,34 @@ def _callback_entries(hyperparams: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return entries
 
 
+class _RunYamlLoader(yaml.SafeLoader):
+    """YAML's safe loader plus the one Python tag rl-zoo3 writes into a run's ``config.yml`` / ``args.yml``
+    (``!!python/object/apply:collections.OrderedDict``, read as a dict): nothing in the file runs."""
+
+
+def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[str, Any]:
+    pairs = loader.construct_sequence(node, deep=True)
+    items = pairs[0] if len(pairs) == 1 and isinstance(pairs[0], list) else pairs
+    return {key: value for key, value in items}
+
+
+_RunYamlLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+
+
+def read_run_yaml(path: str) -> dict[str, Any]:
+    """A run's ``config.yml`` / ``args.yml`` as a dict (``{}`` if missing), read without running code.
+
+    :raises SystemExit: naming the file, if it holds other Python objects
+    """
+    if not os.path.isfile(path):
+        return {}
+    with open(path) as f:
+        try:
+            return dict(yaml.load(f, Loader=_RunYamlLoader) or {})  # noqa: S506  (a SafeLoader subclass)
+        except yaml.YAMLError as exc:
+            raise SystemExit(f"{path}: not a run file this launcher reads without running code ({exc})") from exc
+
+
 def report_coverage(
     model: Any, model_path: str, env_id: str, n_rollouts: int = 1, deterministic: bool = True, seed: int = 0
 ) -> float:
@@ -399,7 +423,6 @@ def report_coverage(
     :param seed: seed of the evaluation's episode resets
     """
     import gymnasium as gym
-    import yaml as _yaml
 
     from sb3_goalgan.goals import make_adapter
     from sb3_goalgan.goals.coverage import evaluate_coverage
@@ -407,15 +430,10 @@ def report_coverage(
 
     run = os.path.dirname(os.path.abspath(model_path))
     params = os.path.join(run, env_id.replace("/", "-"))
-    hyperparams: dict[str, Any] = {}
-    if os.path.isfile(os.path.join(params, "config.yml")):
-        with open(os.path.join(params, "config.yml")) as f:
-            hyperparams = dict(_yaml.load(f, Loader=_yaml.UnsafeLoader) or {})
+    hyperparams = read_run_yaml(os.path.join(params, "config.yml"))
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
-    if os.path.isfile(os.path.join(params, "args.yml")):
-        with open(os.path.join(params, "args.yml")) as f:
-            saved_args = _yaml.load(f, Loader=_yaml.UnsafeLoader) or {}
-        env_kwargs = dict(saved_args.get("env_kwargs") or env_kwargs)
+    saved_args = read_run_yaml(os.path.join(params, "args.yml"))
+    env_kwargs = dict(saved_args.get("env_kwargs") or env_kwargs)
     entries = _callback_entries(hyperparams)
     adapter_kwargs = dict(
         entries.get("CoverageEvalCallback", {}).get("adapter_kwargs")
