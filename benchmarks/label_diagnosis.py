@@ -32,10 +32,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch as th
 
 import sb3_goalgan.envs  # noqa: F401  (registers the point masses)
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text
+from sb3_goalgan.goalgan.callback import read_curriculum_file
 from sb3_goalgan.goalgan.labels import GOID, TOO_EASY, TOO_HARD, difficulty_labels
 from sb3_goalgan.goalgan.success_model import KernelSuccessModel
 from sb3_goalgan.goals import make_adapter
@@ -90,7 +90,7 @@ def diagnose(state: dict[str, Any], within_reach: Callable[[np.ndarray], np.ndar
              r_max: float = 0.9) -> dict[str, Any]:
     """The numbers above, from a curriculum's saved state (``GoalGANCallback`` state dict), the reachability test
     of its env and the goal box ``low`` / ``high`` of its success model (:func:`ground_truth`)."""
-    records, goals = state["success_model"], np.asarray(state["goals"], dtype=np.float64)
+    records, goals = state["labeler"]["success_model"], np.asarray(state["goals"], dtype=np.float64)
     probe = KernelSuccessModel(low, high)
     probe.load_state_dict(records)
     attempted, y, _ = probe.records()
@@ -154,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         ckpts = sorted(glob.glob(os.path.join(args.results, "goalgan", "checkpoints", job, "ckpt-*", "callback.pt")))
         if not ckpts:
             raise SystemExit(f"{job}: no checkpoint under {args.results}/goalgan/checkpoints/{job}")
-        state = th.load(ckpts[-1], weights_only=False)
-        if state.get("success_model") is None:
+        state = read_curriculum_file(ckpts[-1])  # weights_only: a checkpoint runs no code
+        if state["labeler"].get("success_model") is None:
             raise SystemExit(f"{ckpts[-1]}: the curriculum has no success model")
         result = dict(job=job, checkpoint=os.path.relpath(ckpts[-1], args.results), command=command,
                       **diagnose(state, within_reach, low, high, args.bandwidths, args.prior_weights))

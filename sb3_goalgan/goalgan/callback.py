@@ -100,9 +100,53 @@ def _to_saved(value: Any) -> Any:
                        else v.item() if isinstance(v, np.generic) else v)
 
 
+#: What ``torch.load(weights_only=True)`` may rebuild besides tensors and plain containers: plain numpy arrays and
+#: scalars, as curriculum files of the earlier layout hold them (no class of the package, no code).
+_NUMPY_SAFE_GLOBALS = [np._core.multiarray._reconstruct, np._core.multiarray.scalar, np.ndarray, np.dtype, bytes,
+                       *{type(np.dtype(t)) for t in (np.float32, np.float64, np.int64, np.int32, np.uint32, np.uint8,
+                                                     np.bool_)}]
+
+
+def _legacy_parts(state: dict[str, Any]) -> dict[str, Any]:
+    """A state of the earlier layout (the parts' state at the top level) in the parts' layout."""
+    if "labeler" not in state:
+        state["labeler"] = {"success_model": state.get("success_model"),
+                            "critic_calibration": state.get("critic_calibration")}
+    if "guards" not in state:
+        state["guards"] = {"replay": {"old_goals": state.get("old_goals")},
+                           "stall": {"count": state.get("stall_count", 0)},
+                           "frontier": {"reach": state.get("frontier_reach", 0),
+                                        "count": state.get("frontier_count", 0),
+                                        "pushes": state.get("frontier_pushes", 0)}}
+    return state
+
+
 def _from_saved(value: Any) -> Any:
     """The inverse of :func:`_to_saved`: tensors back to numpy arrays (not for the GAN's torch state)."""
     return _map_leaves(value, lambda v: v.numpy() if isinstance(v, th.Tensor) else v)
+
+
+def read_curriculum_file(path: str | os.PathLike) -> dict[str, Any]:
+    """The state in a curriculum file (:meth:`GoalGANCallback.save`), read with ``torch.load(weights_only=True)``:
+    tensors and plain containers (and the plain numpy arrays of files of the earlier layout, whose parts' state is
+    moved into the parts' layout); no code runs.
+
+    :raises ValueError: a file that is not loadable so, or not a curriculum (naming the file)
+    """
+    source = os.fspath(path)
+    try:
+        with th.serialization.safe_globals(_NUMPY_SAFE_GLOBALS):
+            state = th.load(source, weights_only=True, map_location="cpu")
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # weights_only refusals are UnpicklingError; damaged files many kinds
+        raise ValueError(f"{source}: not a curriculum file loadable with torch.load(weights_only=True) "
+                         f"({type(exc).__name__}: {exc})") from exc
+    required = ("method", "gan", "buffer", "goals", "rng", "iteration", "curriculum_env_steps", "curriculum_seconds")
+    if not isinstance(state, dict) or any(key not in state for key in required):
+        missing = [k for k in required if not isinstance(state, dict) or k not in state]
+        raise ValueError(f"{source}: not a GoalGANCallback curriculum (missing {missing})")
+    return _legacy_parts(state)
 
 
 class GoalGANCallback(BaseCallback):
@@ -681,7 +725,7 @@ class GoalGANCallback(BaseCallback):
         if state["gan"] is not None:
             assert self.gan is not None
             self.gan.load_state_dict(state["gan"])
-        state = _from_saved({k: v for k, v in state.items() if k != "gan"})
+        state = _legacy_parts(_from_saved({k: v for k, v in state.items() if k != "gan"}))
         if state["buffer"] is not None:
             assert self.buffer is not None
             self.buffer.load_state_dict(state["buffer"])
@@ -707,25 +751,15 @@ class GoalGANCallback(BaseCallback):
     def load(self, path: str | os.PathLike) -> None:
         """Load a curriculum saved by :meth:`save`; applied now if the callback is set up, else when training starts.
 
-        The file is read with ``torch.load(weights_only=True)`` (tensors and plain containers: no code runs) and
-        checked against this callback (method, preset, goal dimension, GAN shape).
+        The file is read with ``torch.load(weights_only=True)`` (tensors and plain containers, and the plain numpy
+        arrays of files of the earlier layout: no code runs) and checked against this callback (method, preset, goal
+        dimension, GAN shape).
 
         :raises ValueError: a file that is not such a curriculum, or one that does not fit (naming the file and what
             differs)
         """
         source = os.fspath(path)
-        try:
-            state = th.load(source, weights_only=True, map_location="cpu")
-        except FileNotFoundError:
-            raise
-        except Exception as exc:  # weights_only refusals are UnpicklingError; damaged files many kinds
-            raise ValueError(f"{source}: not a curriculum file loadable with torch.load(weights_only=True) "
-                             f"({type(exc).__name__}: {exc})") from exc
-        required = ("method", "gan", "buffer", "goals", "rng", "iteration", "curriculum_env_steps",
-                    "curriculum_seconds")
-        if not isinstance(state, dict) or any(key not in state for key in required):
-            missing = [k for k in required if not isinstance(state, dict) or k not in state]
-            raise ValueError(f"{source}: not a GoalGANCallback curriculum (missing {missing})")
+        state = read_curriculum_file(source)
         self._check_compatible(state, source)
         if self.label_env is None:  # not set up yet (_init_callback builds the parts' state)
             self._pending_state, self._pending_path = state, source

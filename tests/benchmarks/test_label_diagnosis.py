@@ -39,7 +39,10 @@ def test_label_diagnosis_reads_a_checkpoint_and_scores_each_setting(diag, tmp_pa
     job = "pointmass-x__sb3_goalgan_PointMass2D-v0__goalgan__s0"
     ckpt = tmp_path / "goalgan" / "checkpoints" / job / "ckpt-000003"
     ckpt.mkdir(parents=True)
-    th.save({"success_model": model.state_dict(), "goals": goals}, ckpt / "callback.pt")
+    # A curriculum file of the earlier layout (numpy arrays, the success model at the top level).
+    th.save({"method": "goalgan", "gan": None, "buffer": None, "goals": goals, "rng": {}, "iteration": 3,
+             "curriculum_env_steps": 0, "curriculum_seconds": 0.0, "success_model": model.state_dict()},
+            ckpt / "callback.pt")
     assert diag.main([job, "--results", str(tmp_path), "--bandwidths", "0.05", "cv", "--prior-weights", "0"]) == 0
     result = json.loads((tmp_path / "goalgan" / "label_diagnosis" / f"{job}.json").read_text())
     assert result["records"] == 800 and result["attempted_reachable_share"] == 0.5

@@ -340,7 +340,7 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     with pytest.raises(_Interrupt):
         run_curriculum(PM2, on_eval=stop_at_second_evaluation, **kwargs)
     saved_steps, saved_iteration = seen[0]
-    saved = th.load(os.path.join(TrainingCheckpoint(str(ckpt)).latest(), "callback.pt"), weights_only=False)
+    saved = th.load(os.path.join(TrainingCheckpoint(str(ckpt)).latest(), "callback.pt"), weights_only=True)
     assert saved["iteration"] == saved_iteration == 0 and saved["last_iteration_step"] == 0
     assert sum(len(r["goal_id"]) for r in saved["episode_records"]) > 0  # finished, not yet labelled episodes
     assert len(csv_path.read_text().splitlines()) == 1 + 3  # header, 0, first and (unsaved) second evaluation

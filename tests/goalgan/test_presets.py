@@ -171,3 +171,30 @@ def test_the_share_of_goals_outside_the_feasible_set_is_logged(tmp_path):
     expected = 1.0 - cb.adapter.is_feasible(cb.goals).mean()
     assert expected > 0.5  # uniform over the [-5, 5]^2 box; feasible |x| <= 1
     assert model.logger.name_to_value["curriculum/infeasible_fraction"] == pytest.approx(expected)
+
+
+def _numpy(value):
+    if isinstance(value, dict):
+        return {k: _numpy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_numpy(v) for v in value]
+    return value.numpy() if isinstance(value, th.Tensor) else value
+
+
+def test_a_curriculum_file_of_the_earlier_layout_still_loads(tmp_path):
+    """Files written before the parts (numpy arrays, the parts' state at the top level) load through torch's safe
+    globals for plain numpy arrays, into the parts."""
+    cb, path = _saved(tmp_path, labeler="predictor", guards=["stall", "replay"])
+    state = th.load(path, weights_only=True)
+    legacy = {k: v if k == "gan" else _numpy(v) for k, v in state.items()
+              if k not in ("labeler", "guards", "settings", "preset", "goal_dim")}
+    legacy.update(success_model=_numpy(state["labeler"]["success_model"]),
+                  old_goals=_numpy(state["guards"]["replay"]["old_goals"]), stall_count=1)
+    assert isinstance(legacy["goals"], np.ndarray)
+    th.save(legacy, tmp_path / "legacy.pt")
+    resumed = GoalGANCallback(method=TINY_GAN, n_goals=6, labeler="predictor", guards=["stall", "replay"], seed=1)
+    resumed.load(tmp_path / "legacy.pt")
+    _attached(resumed, _ppo())
+    assert len(resumed.success_model) == len(cb.success_model) > 0 and resumed.guard("stall").count == 1
+    np.testing.assert_array_equal(resumed.guard("replay").old_goals.goals, cb.guard("replay").old_goals.goals)
+    np.testing.assert_array_equal(resumed.goals, cb.goals)
