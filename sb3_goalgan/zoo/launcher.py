@@ -332,9 +332,12 @@ def train(argv: Sequence[str] | None = None) -> None:
         env_id = _read_option(args, "--env")
         if conf is None or env_id is None:
             parser.error("--goal-method needs -conf FILE.yml and --env ENV_ID")
-        item = goal_method_override(conf, env_id, own.goal_method)
-        _check_literal(item)
-        _add_hyperparam(args, item)
+        try:
+            item = goal_method_override(conf, env_id, own.goal_method)
+            _check_literal(item)
+            _add_hyperparam(args, item)
+        except (SystemExit, KeyError, FileNotFoundError) as exc:  # the entry has no curriculum, or -params sets it
+            parser.error(str(exc.args[0] if exc.args else exc))
     register(demo_episodes=own.demo_episodes)
     from rl_zoo3.train import train as zoo_train
 

@@ -293,7 +293,8 @@ def test_launcher_value_errors_are_argparse_errors_and_help_comes_from_the_regis
 
     for argv in (["train", "--demo-episodes", "0"], ["train", "--demo-episodes", "two"],
                  ["train", "--goal-method", "unifrom"], ["enjoy", "--coverage-rollouts", "0"],
-                 ["enjoy", "--coverage", "--no-coverage"]):
+                 ["enjoy", "--coverage", "--no-coverage"],
+                 ["train", "--goal-method", "uniform", "--env", "FetchReach-v4", "-conf", f"{CONFIGS}/goalgail.yml"]):
         with pytest.raises(SystemExit) as error:
             launcher.main(argv)
         assert error.value.code == 2, argv  # argparse's usage error
