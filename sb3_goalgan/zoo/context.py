@@ -1,8 +1,9 @@
 """What the zoo callbacks need to know about the rl-zoo3 run they belong to.
 
 rl-zoo3 builds the YAML's ``callback`` entries from their kwargs alone, before the model exists, so a callback
-cannot be told the run folder, the ``--seed`` or the env id. The launcher's hook on ``ExperimentManager`` records
-the manager of the run being set up here; the callbacks of :mod:`sb3_goalgan.zoo.callbacks` read it.
+cannot be told the run folder, the ``--seed`` or the env id. The launcher's experiment manager
+(:class:`~sb3_goalgan.zoo.manager.GoalExperimentManager`) records itself here when it sets a run up; the callbacks of
+:mod:`sb3_goalgan.zoo.callbacks` read it.
 """
 
 from __future__ import annotations
