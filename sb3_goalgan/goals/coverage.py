@@ -76,7 +76,9 @@ def episode_horizon(env: gym.Env) -> int | None:
 
 
 def _has_transparent_wrappers(env: gym.Env) -> bool:
-    """True if every wrapper of ``env`` leaves observations, actions and rewards unchanged."""
+    """True if every wrapper of ``env`` leaves observations, actions and goals unchanged (coverage then gets the same
+    numbers from copies of the registered env). A wrapper class can say so itself with a class attribute
+    ``evaluation_transparent = True`` (e.g. one that only adds an ``info`` key)."""
     transparent: tuple[type, ...] = (
         gym.wrappers.TimeLimit,
         gym.wrappers.OrderEnforcing,
@@ -84,7 +86,8 @@ def _has_transparent_wrappers(env: gym.Env) -> bool:
         gym.wrappers.RecordEpisodeStatistics,
         Monitor,
     )
-    return all(type(w) in transparent for w in unwrapped_chain(env)[:-1])
+    return all(type(w) in transparent or getattr(type(w), "evaluation_transparent", False) is True
+               for w in unwrapped_chain(env)[:-1])
 
 
 def _is_plain_point_mass(env: gym.Env) -> bool:

@@ -18,6 +18,9 @@ class SuccessInfoWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     (:func:`sb3_goalgan.zoo.patches.add_success_info_to_mazes`), which rl-zoo3's ``env_wrapper`` key cannot do.
     """
 
+    #: Observations and goals unchanged: coverage evaluates such an env on copies of the registered env.
+    evaluation_transparent = True
+
     def __init__(self, env: gym.Env) -> None:
         gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)

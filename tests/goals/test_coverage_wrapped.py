@@ -68,3 +68,16 @@ def test_a_training_env_that_cannot_be_copied_is_refused():
     with pytest.raises(ValueError, match="wrapped in SB3's Monitor, like a training env, and can't be copied"):
         evaluate_coverage(lambda obs: np.zeros((len(obs["observation"]), 2), np.float32), env, adapter=adapter,
                           goals=adapter.feasible_goals()[:2])
+
+
+def test_a_wrapper_that_declares_itself_transparent_is_evaluated_on_copies():
+    from sb3_goalgan.zoo.wrappers import SuccessInfoWrapper
+
+    env = Monitor(SuccessInfoWrapper(gym.make("PointMaze_Open-v3", max_episode_steps=20)))  # as in a zoo run
+    adapter = make_adapter(env)
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))  # mid-episode, as a training env is
+    steps_before = len(env.rewards)
+    result = evaluate_coverage(lambda obs: np.zeros((len(obs["observation"]), 2), np.float32), env, adapter=adapter,
+                               goals=adapter.feasible_goals()[:4])
+    assert result.env_steps > 0 and len(env.rewards) == steps_before and not env.needs_reset
