@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 pytest.importorskip("rl_zoo3")
+pytestmark = pytest.mark.slow  # a few seconds each (a fresh interpreter per command)
 
 from sb3_goalgan.zoo import launcher  # noqa: E402
 
