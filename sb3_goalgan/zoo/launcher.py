@@ -94,6 +94,7 @@ def register(demo_episodes: int = DEFAULT_DEMO_EPISODES) -> None:
     :param demo_episodes: scripted-expert episodes recorded when a goalGAIL config's demonstrations are missing
     """
     global _registered
+    gymnasium_robotics = import_robotics_quietly()  # before rl-zoo3, which may import it too
     from sb3_goalgan.zoo import patches
     from sb3_goalgan.zoo.manager import GoalExperimentManager
 
@@ -101,8 +102,6 @@ def register(demo_episodes: int = DEFAULT_DEMO_EPISODES) -> None:
     if _registered:
         return
     import gymnasium as gym
-
-    gymnasium_robotics = import_robotics_quietly()
     from rl_zoo3 import hyperparams_opt
     from rl_zoo3.utils import ALGOS as ZOO_ALGOS
 
@@ -405,7 +404,7 @@ def read_run_yaml(path: str) -> dict[str, Any]:
         return {}
     with open(path) as f:
         try:
-            return dict(yaml.load(f, Loader=_RunYamlLoader) or {})  # noqa: S506  (a SafeLoader subclass)
+            return dict(yaml.load(f, Loader=_RunYamlLoader) or {})  # a SafeLoader subclass
         except yaml.YAMLError as exc:
             raise SystemExit(f"{path}: not a run file this launcher reads without running code ({exc})") from exc
 
