@@ -25,7 +25,7 @@ ALLOWED = {
     "plotting": BELOW | {"goals", "goalgan"},
     "experiments": BELOW | {"goals", "goalgan", "goalgail", "demos", "checkpoint"},
     "zoo": BELOW | {"goals", "goalgan", "goalgail", "demos", "checkpoint", "plotting", "experiments"},
-    "demo": {"experiments", "plotting"},
+    "demo": BELOW | {"experiments", "plotting"},
     "__init__": BELOW | {"goals", "goalgan", "goalgail", "demos"},
 }
 
