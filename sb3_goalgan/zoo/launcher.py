@@ -453,7 +453,7 @@ def report_coverage(
           f"{result.env_steps} env steps)")
     state_path = curriculum_path(model_path)
     if os.path.exists(state_path):
-        state = _read_curriculum_state(state_path, entries.get(_GOALGAN_CALLBACK_SUFFIX, {}))
+        state = _read_curriculum_state(state_path)
         buffer = state.get("buffer") or {}
         n_buffer = len(buffer.get("goals", [])) if isinstance(buffer, dict) else 0
         print(f"Curriculum ({state_path}): {state['method']}, iteration {state['iteration']}, "
@@ -461,20 +461,18 @@ def report_coverage(
     return float(result.coverage)
 
 
-def _read_curriculum_state(path: str, kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The state saved in a ``<model>_curriculum.pt``, read by the curriculum's own ``load`` (no pickled code runs).
+def _read_curriculum_state(path: str) -> dict[str, Any]:
+    """The state saved in a ``<model>_curriculum.pt``, read by the curriculum's own reader (``weights_only``: no
+    pickled code runs); a file it cannot read stops the command naming it.
 
     :param path: the file
-    :param kwargs: the run's ``GoalGANCallback`` kwargs (its ``config.yml``)
     """
-    from sb3_goalgan.goalgan import GoalGANCallback as CurriculumCallback
+    from sb3_goalgan.goalgan.callback import read_curriculum_file
 
-    curriculum = CurriculumCallback(**{key: value for key, value in kwargs.items() if key != "plot_dir"})
     try:
-        curriculum.load(path)
-    except Exception as exc:  # noqa: BLE001  (torch's reader raises many kinds; each is reported with the file)
-        raise SystemExit(f"{path}: cannot read the curriculum state ({type(exc).__name__}: {exc})") from exc
-    return dict(curriculum._pending_state or {})
+        return read_curriculum_file(path)
+    except ValueError as exc:
+        raise SystemExit(f"{path}: cannot read the curriculum state ({exc})") from exc
 
 
 def _is_curriculum_run(model_path: str, env_id: str) -> bool:
