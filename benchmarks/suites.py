@@ -107,6 +107,15 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
     Suite("pointmass", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", POINT_MASS, _GOALGAN,
           steps=500_000, eval_every=50_000, method_overrides=_ORACLE_POINT_MASS,
           description="N-dim point mass (N = 2..6), TRPO: coverage of the feasible goals, Goal GAN vs baselines"),
+    # The on-policy learner most SB3 users run: PPO with 8 env copies (zoo_configs/goalgan_ppo.yml), the on-policy
+    # preset as for TRPO.
+    Suite("pointmass_ppo", "curriculum", "goalgan", "goalgan_ppo.yml", "ppo", POINT_MASS,
+          ("goalgan", "uniform", "uniform_l2", "fit_all", "oracle"), steps=500_000, eval_every=50_000,
+          method_overrides=_ORACLE_POINT_MASS,
+          description="N-dim point mass (N = 2..6), PPO with 8 envs: coverage, Goal GAN vs baselines"),
+    Suite("umaze_ppo", "curriculum", "goalgan", "goalgan_ppo.yml", "ppo", ("PointMaze_UMaze-v3",),
+          ("goalgan", "uniform_feasible", "uniform"), steps=1_000_000, eval_every=100_000,
+          description="U-maze, fixed start, PPO with 8 envs"),
     Suite("umaze_trpo", "curriculum", "goalgan", "goalgan_trpo.yml", "trpo", ("PointMaze_UMaze-v3",), _GOALGAN,
           steps=1_000_000, eval_every=100_000, method_overrides=_ORACLE,
           description="U-maze, fixed start, TRPO (the paper's learner)"),

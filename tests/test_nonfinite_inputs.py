@@ -85,3 +85,17 @@ def test_demonstrations_name_the_episode_and_step_of_a_non_finite_value() -> Non
     with pytest.raises(DemonstrationError, match=r"actions contains NaN or inf .* episode 0, step 1"):
         Demonstrations(observation=np.zeros((7, 2), np.float32), achieved_goal=np.zeros((7, 2), np.float32),
                        desired_goal=np.zeros((7, 2), np.float32), episode_lengths=lengths, actions=actions)
+
+
+def test_a_curriculum_run_names_the_env_index_of_a_non_finite_reward() -> None:
+    """Through ``learn``: the callback tells every copy its index, so the error says which env went wrong."""
+    from stable_baselines3 import PPO
+
+    from sb3_goalgan.goalgan.callback import GoalGANCallback
+
+    venv = DummyVecEnv([lambda: GoalCurriculumWrapper(Monitor(gym.make(PM2))),
+                        lambda: GoalCurriculumWrapper(Poison(Monitor(gym.make(PM2)), "reward", 3))])
+    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0)
+    callback = GoalGANCallback(method="uniform", n_goals=4, steps_per_iteration=32, seed=0)
+    with pytest.raises(NonFiniteError, match=r"reward is not finite \(inf\) at step 3 of episode \d+ \(env index 1\)"):
+        model.learn(64, callback=callback)

@@ -124,6 +124,7 @@ def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
         callback_kwargs=callback_kwargs, env_kwargs=entry.env_kwargs(),
         adapter_kwargs=wrapper.get("adapter_kwargs") or None, reward_type=wrapper.get("reward_type", "env"),
         n_eval_rollouts=int(entry.coverage_kwargs().get("n_rollouts", 1)),
+        n_envs=int(entry.hyperparams.get("n_envs", 1)),
     )
 
 

@@ -405,6 +405,9 @@ class GoalGANCallback(BaseCallback):
                 f"(e.g. make_vec_env(..., wrapper_class=GoalCurriculumWrapper)): training env indices {missing} "
                 f"of {len(wrapped)} are not"
             )
+        # Each copy names its index in its errors (a non-finite observation or reward: which env, which step).
+        for index in range(len(wrapped)):
+            self.training_env.env_method("set_env_index", index, indices=[index])
         ctx = self.context
         # learn() may be called several times (chunked training, resumed runs): set up once.
         first = self.label_env is None
