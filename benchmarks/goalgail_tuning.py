@@ -44,7 +44,7 @@ CONF, ENV = "goalgail.yml", "FetchReach-v4"
 #: Overrides of the entry: the small learner of the FetchReach test (learning from 100 steps, as the runs of
 #: ``tuning_fetchreach.md`` did).
 SMALL_LEARNER = dict(train_freq=1, gradient_steps=1, batch_size=128, demo_batch_size=32, learning_starts=100,
-                     policy_kwargs=dict(net_arch=[64, 64]), disc_net_arch=(64, 64))
+                     policy_kwargs=dict(net_arch=[64, 64]), discriminator_kwargs=dict(net_arch=(64, 64)))
 #: ``normalize`` of the entry for "on": observation normalisation like HER's normaliser (clip 5), sparse rewards.
 NORMALIZE = dict(norm_obs=True, norm_reward=False, clip_obs=5.0)
 

@@ -16,13 +16,19 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import torch as th
+from gymnasium import spaces
 from torch import nn
 from torch.nn import functional as F
 
 DISC_INPUTS = ("s_a_g", "s_s_g")
 GAIL_REWARDS = ("log_d", "neg_log_1m_d", "logit")
+#: The settings of a :class:`GoalDiscriminator` that GoalGAIL's ``discriminator_kwargs`` may give (the
+#: dimensions come from the env's spaces, ``disc_input`` is an argument of its own).
+DISCRIMINATOR_KWARGS = ("net_arch", "activation_fn", "use_achieved_goal", "normalize_input", "clip_input")
 
 # The original code's log(sigmoid(logit) + 1e-8): keeps the reward finite when D -> 0.
 _LOG_EPS = 1e-8
@@ -182,6 +188,25 @@ class GoalDiscriminator(GoalRewardNet):
             if isinstance(module, nn.Linear):
                 nn.init.orthogonal_(module.weight, gain=1.0)
                 nn.init.zeros_(module.bias)
+
+    @classmethod
+    def from_spaces(
+        cls, observation_space: spaces.Space, action_space: spaces.Space, disc_input: str = "s_s_g", **kwargs: Any
+    ) -> GoalDiscriminator:
+        """The discriminator for a goal env's Dict observation space and its action space.
+
+        :param observation_space: Dict space with ``observation``, ``achieved_goal`` and ``desired_goal``
+        :param action_space: The env's (Box) action space
+        :param disc_input: ``"s_a_g"`` or ``"s_s_g"``
+        :param kwargs: The other settings (:data:`DISCRIMINATOR_KWARGS`)
+        """
+        assert isinstance(observation_space, spaces.Dict)
+        state_dim = int(np.prod(observation_space["observation"].shape))
+        if kwargs.get("use_achieved_goal", True):
+            state_dim += int(np.prod(observation_space["achieved_goal"].shape))
+        goal_dim = int(np.prod(observation_space["desired_goal"].shape))
+        action_dim = int(np.prod(action_space.shape))  # type: ignore[arg-type]
+        return cls(state_dim, goal_dim, action_dim, disc_input=disc_input, **kwargs)
 
     def logits_from_preprocessed(self, inputs: th.Tensor) -> th.Tensor:
         return self.net(inputs)

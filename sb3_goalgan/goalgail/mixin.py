@@ -44,11 +44,10 @@ import pathlib
 import warnings
 import zipfile
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file, open_path
@@ -62,6 +61,7 @@ from sb3_goalgan.demos.dataset import DemonstrationError, Demonstrations
 from sb3_goalgan.goalgail.buffers import DemoHerReplayBuffer, as_demonstrations
 from sb3_goalgan.goalgail.discriminator import (
     DISC_INPUTS,
+    DISCRIMINATOR_KWARGS,
     GAIL_REWARDS,
     GoalDiscriminator,
     discriminator_loss,
@@ -71,7 +71,29 @@ from sb3_goalgan.goals.base import check_goal_observation_space
 
 SelfGoalGAIL = TypeVar("SelfGoalGAIL", bound="GoalGAILMixin")
 
-MODES = ("goalgail", "gail", "her", "her_bc")
+
+
+class ModeParts(NamedTuple):
+    """What a ``mode`` turns on (the table of :mod:`sb3_goalgan.goalgail.goalgail`); every mode-dependent branch
+    of the mixin reads one of these."""
+
+    #: The agent's transitions are HER-relabelled (off: the buffer's ``n_sampled_goal=0``)
+    agent_her: bool
+    #: Demonstrations are needed and relabelled into every batch
+    demos: bool
+    #: A discriminator is trained and its reward replaces the env reward
+    discriminator: bool
+    #: Behaviour cloning with the Q-filter on the demonstration rows
+    bc: bool
+
+
+#: The modes and what each turns on.
+MODES: dict[str, ModeParts] = {
+    "goalgail": ModeParts(agent_her=True, demos=True, discriminator=True, bc=False),
+    "gail": ModeParts(agent_her=False, demos=True, discriminator=True, bc=False),
+    "her": ModeParts(agent_her=True, demos=False, discriminator=False, bc=False),
+    "her_bc": ModeParts(agent_her=True, demos=True, discriminator=False, bc=True),
+}
 REWARD_COMBINES = ("mix", "add")
 WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
 # Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
@@ -127,12 +149,12 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         with replacement: more than there are demonstration transitions is allowed, with a warning
     :param demo_relabel_prob: Probability of relabelling a demonstration with a future achieved goal (0.8)
     :param disc_input: ``"s_s_g"`` (state-only D(s, s', g), the original's released configs) or ``"s_a_g"``
-    :param disc_net_arch: Discriminator hidden layers (256, 256)
-    :param disc_activation_fn: Discriminator hidden activation (tanh)
-    :param disc_use_achieved_goal: State s = concat(observation, achieved_goal) (True) or the observation
-    :param disc_normalize_input: Standardise the discriminator inputs with running statistics of its training
-        batches (clip 5), as the original's inputs went through HER's normaliser; needed for the gradient
-        penalty to leave D room to separate raw inputs that differ by centimetres
+    :param discriminator_kwargs: Keyword arguments of the :class:`~sb3_goalgan.goalgail.GoalDiscriminator`, as
+        ``policy_kwargs`` are the policy's: ``net_arch`` (hidden layers, (256, 256)), ``activation_fn`` (tanh),
+        ``use_achieved_goal`` (state s = concat(observation, achieved_goal), True), ``normalize_input``
+        (standardise D's inputs with running statistics of its training batches, as the original's inputs went
+        through HER's normaliser; needed for the gradient penalty to leave D room to separate raw inputs that
+        differ by centimetres, True) and ``clip_input`` (5)
     :param disc_learning_rate: Adam learning rate of the discriminator (1e-3, TF's default used originally)
     :param disc_grad_penalty: Gradient penalty coefficient lambda (10)
     :param n_disc_updates: Discriminator updates per trigger
@@ -192,10 +214,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         demo_batch_size: int = 96,
         demo_relabel_prob: float = 0.8,
         disc_input: str = "s_s_g",
-        disc_net_arch: Sequence[int] = (256, 256),
-        disc_activation_fn: type[nn.Module] = nn.Tanh,
-        disc_use_achieved_goal: bool = True,
-        disc_normalize_input: bool = True,
+        discriminator_kwargs: dict[str, Any] | None = None,
         disc_learning_rate: float = 1e-3,
         disc_grad_penalty: float = 10.0,
         n_disc_updates: int = 1,
@@ -240,10 +259,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self.demo_batch_size = demo_batch_size
         self.demo_relabel_prob = demo_relabel_prob
         self.disc_input = disc_input
-        self.disc_net_arch = tuple(disc_net_arch)
-        self.disc_activation_fn = disc_activation_fn
-        self.disc_use_achieved_goal = disc_use_achieved_goal
-        self.disc_normalize_input = disc_normalize_input
+        self.discriminator_kwargs = dict(discriminator_kwargs or {})
         self.disc_learning_rate = disc_learning_rate
         self.disc_grad_penalty = disc_grad_penalty
         self.n_disc_updates = n_disc_updates
@@ -294,12 +310,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         return self.policy_aliases[policy_name]
 
     @property
-    def uses_discriminator(self) -> bool:
-        return self.mode in ("goalgail", "gail")
-
-    @property
-    def uses_bc(self) -> bool:
-        return self.mode == "her_bc"
+    def parts(self) -> ModeParts:
+        """What the ``mode`` turns on (:data:`MODES`)."""
+        return MODES[self.mode]
 
     def _check_arguments(self) -> None:
         """Check every goalGAIL setting (not the learner's): finite numbers in range, counts as ints, known names.
@@ -308,7 +321,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         as keyword arguments) are checked too. A bad value raises ValueError naming the argument and the value:
         NaN weights made the actor and critic NaN without an error, a decay > 1 overflowed in the middle of a run.
         """
-        _check_choice("mode", self.mode, MODES)
+        _check_choice("mode", self.mode, tuple(MODES))
         _check_choice("disc_input", self.disc_input, DISC_INPUTS)
         _check_choice("gail_reward_kind", self.gail_reward_kind, GAIL_REWARDS)
         _check_choice("gail_reward_combine", self.gail_reward_combine, REWARD_COMBINES)
@@ -320,8 +333,11 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         _check_int("disc_batch_size", self.disc_batch_size, 1, allow_none=True)
         _check_int("gail_weight_anneal_epochs", self.gail_weight_anneal_epochs, 1)
         _check_int("anneal_every", self.anneal_every, 1)
-        for i, units in enumerate(self.disc_net_arch):
-            _check_int(f"disc_net_arch[{i}]", units, 1)
+        unknown = sorted(set(self.discriminator_kwargs) - set(DISCRIMINATOR_KWARGS))
+        if unknown:
+            raise ValueError(f"unknown discriminator_kwargs {unknown}: expected some of {DISCRIMINATOR_KWARGS}")
+        for i, units in enumerate(self.discriminator_kwargs.get("net_arch", ())):
+            _check_int(f"discriminator_kwargs['net_arch'][{i}]", units, 1)
         _check_number("demo_relabel_prob", self.demo_relabel_prob, 0.0, 1.0)
         _check_number("disc_learning_rate", self.disc_learning_rate, 0.0, low_open=True)
         _check_number("disc_grad_penalty", self.disc_grad_penalty, 0.0)
@@ -347,9 +363,11 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         """Checks that need the env's spaces and the demonstrations (run in ``_setup_model``)."""
         self._check_arguments()
         check_goal_observation_space(self.observation_space, "GoalGAIL")
-        if self.mode == "her":
+        parts = self.parts
+        if not parts.demos:
             if self.demonstrations is not None:
-                warnings.warn("mode='her' uses no demonstrations: the given demonstrations are ignored", stacklevel=3)
+                warnings.warn(f"mode={self.mode!r} uses no demonstrations: the given demonstrations are ignored",
+                              stacklevel=3)
                 self.demonstrations = None
             return
         if self.demonstrations is None:
@@ -358,17 +376,17 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             self.demonstrations.validate(self.observation_space, self.action_space)  # type: ignore[arg-type]
         except DemonstrationError as exc:
             raise DemonstrationError(f"the demonstrations do not match the env: {exc}") from exc
-        if self.mode == "her_bc":
+        if parts.bc:
             if not self.demonstrations.has_actions:
-                raise ValueError("mode='her_bc' clones demonstrated actions: the demonstrations are state-only")
+                raise ValueError(f"mode={self.mode!r} clones demonstrated actions: the demonstrations are state-only")
             if self.demo_batch_size < 1:
-                raise ValueError("mode='her_bc' needs demo_batch_size >= 1")
-        if self.uses_discriminator and self.disc_input == "s_a_g" and not self.demonstrations.has_actions:
+                raise ValueError(f"mode={self.mode!r} needs demo_batch_size >= 1")
+        if parts.discriminator and self.disc_input == "s_a_g" and not self.demonstrations.has_actions:
             raise ValueError("disc_input='s_a_g' needs demonstrations with actions; use disc_input='s_s_g'")
         n_expert = self._disc_batch_size()
         n_transitions = self.demonstrations.n_transitions
         # DemoHerReplayBuffer warns about demo_batch_size; this is the discriminator's own expert batch.
-        if self.uses_discriminator and n_expert > n_transitions and not (
+        if parts.discriminator and n_expert > n_transitions and not (
             self.demonstrations.has_actions and n_expert == self.demo_batch_size
         ):
             warnings.warn(
@@ -390,9 +408,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             # Built here rather than by OffPolicyAlgorithm so that the demonstrations reach the buffer without
             # being added to self.replay_buffer_kwargs (which is pickled on save). Same arguments as SB3's.
             kwargs = dict(self.replay_buffer_kwargs)
-            if self.mode == "gail":
+            if not self.parts.agent_her:
                 if kwargs.get("n_sampled_goal", 0) != 0:
-                    raise ValueError("mode='gail' has no agent relabelling: do not set n_sampled_goal")
+                    raise ValueError(f"mode={self.mode!r} has no agent relabelling: do not set n_sampled_goal")
                 kwargs["n_sampled_goal"] = 0
             self.replay_buffer = self.replay_buffer_class(
                 self.buffer_size,
@@ -410,21 +428,9 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         # Seeds, lr schedule, policy (built after the buffer, which draws no random numbers, so the policy's
         # initial weights are those SB3's learner would draw for the same seed).
         super()._setup_model()
-        if self.uses_discriminator:
-            obs_space = self.observation_space
-            assert isinstance(obs_space, spaces.Dict)
-            state_dim = int(np.prod(obs_space["observation"].shape))
-            if self.disc_use_achieved_goal:
-                state_dim += int(np.prod(obs_space["achieved_goal"].shape))
-            self.discriminator = GoalDiscriminator(
-                state_dim=state_dim,
-                goal_dim=int(np.prod(obs_space["desired_goal"].shape)),
-                action_dim=int(np.prod(self.action_space.shape)),  # type: ignore[arg-type]
-                disc_input=self.disc_input,
-                use_achieved_goal=self.disc_use_achieved_goal,
-                normalize_input=self.disc_normalize_input,
-                net_arch=self.disc_net_arch,
-                activation_fn=self.disc_activation_fn,
+        if self.parts.discriminator:
+            self.discriminator = GoalDiscriminator.from_spaces(
+                self.observation_space, self.action_space, disc_input=self.disc_input, **self.discriminator_kwargs
             ).to(self.device)
             # SB3 convention (actor.optimizer, critic.optimizer): the optimiser lives on the module (saved with it,
             # see ``save``). Fused (else foreach): one update of the six small tensors instead of six (same
@@ -439,7 +445,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self._pending_demo = None
         self._sample_stats = {key: [] for key in _SAMPLE_STATS}
         # The BC term joins the gradient of the learner's actor loss just before its optimiser step.
-        self._bc_hook = self.actor.optimizer.register_step_pre_hook(self._add_bc_gradient) if self.uses_bc else None
+        self._bc_hook = self.actor.optimizer.register_step_pre_hook(self._add_bc_gradient) if self.parts.bc else None
         # The target clipping acts where every learner computes Q'(s', a'): the target critic's forward.
         self._target_q_hook = (self.critic_target.register_forward_hook(self._clip_target_q)
                                if self.target_q_clip is not None else None)
@@ -450,7 +456,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         ``load_replay_buffer``: the hook is not pickled with the buffer)."""
         if isinstance(self.replay_buffer, DemoHerReplayBuffer):
             self.replay_buffer.batch_size_includes_demos = True
-            needs_hook = self.discriminator is not None or self.uses_bc
+            needs_hook = self.discriminator is not None or self.parts.bc
             self.replay_buffer.sample_hook = self._on_sample if needs_hook else None
 
     @property
@@ -515,7 +521,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             rewards = self._combine_rewards(batch.rewards, disc_reward, self.current_gail_weight())
             batch = batch._replace(rewards=rewards)
         n_demo = self.n_demo_rows
-        if self.uses_bc and n_demo > 0:
+        if self.parts.bc and n_demo > 0:
             demo_obs = {key: obs[-n_demo:] for key, obs in batch.observations.items()}
             self._pending_demo = (demo_obs, batch.actions[-n_demo:])
         return batch
@@ -647,25 +653,20 @@ class GoalGAILMixin(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------ save / load
     #
-    # The discriminator and its optimiser are not in ``_get_torch_save_params``: their state is stored in the zip
-    # as the extra member ``goalgail_discriminator.pt``, which SB3's ``load_from_zip_file`` (it reads ``*.pth``)
-    # ignores. The ``.pth`` entries are then exactly the learner's, so e.g. ``DDPG.load`` of a GoalGAIL zip gives its
-    # policy (with a discriminator entry among the parameters DDPG's ``set_parameters`` fails, and its DQN fallback then
-    # raised ``KeyError: 'policy.optimizer'``). Zips of the earlier layout (``discriminator.pth``) still load.
+    # Everything but the discriminator is saved by SB3's own ``save``: the settings, the demonstrations, the annealing
+    # state (``num_timesteps``) and ``goalgail_learner`` are attributes stored in ``data``; the hooks and per-call
+    # statistics are left out by ``_excluded_save_params``. The discriminator and its optimiser are not in
+    # ``_get_torch_save_params``: SB3 writes those as ``<name>.pth`` members and hands every ``.pth`` of a zip to
+    # ``set_parameters``, whose DDPG version refuses an unknown ``discriminator`` (and its DQN fallback then raises
+    # ``KeyError: 'policy.optimizer'``), so ``DDPG.load`` could not read a GoalGAIL zip's policy. Their state is the
+    # member ``goalgail_discriminator.pt`` instead (read with ``weights_only=True``), which SB3 ignores.
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_target_q_hook", "_pending_demo",
                 "_sample_stats", "last_train_stats"]
 
-    def _discriminator_state(self) -> dict[str, Any]:
-        assert self.discriminator is not None
-        return {
-            "discriminator": self.discriminator.state_dict(),
-            "discriminator.optimizer": self.discriminator.optimizer.state_dict(),
-        }
-
     def _set_discriminator_state(self, state: dict[str, Any], strict: bool = True, source: str = "") -> None:
-        """Load the discriminator's (and, if present, its optimiser's) state dict.
+        """Load the discriminator's (and, if given, its optimiser's) state dict.
 
         :param state: ``{"discriminator": ..., "discriminator.optimizer": ...}``
         :param strict: ``load_state_dict``'s ``strict`` for the discriminator module
@@ -693,16 +694,17 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         :param include: Attributes to save although excluded by default (SB3's meaning)
         """
         if self.discriminator is None:
-            super().save(path, exclude=exclude, include=include)
-            return
-        archive_bytes = io.BytesIO()
-        super().save(archive_bytes, exclude=exclude, include=include)
-        with zipfile.ZipFile(archive_bytes, mode="a") as archive:
-            with archive.open(DISCRIMINATOR_MEMBER, mode="w", force_zip64=True) as member:
-                th.save(self._discriminator_state(), member)
+            return super().save(path, exclude=exclude, include=include)
+        archive = io.BytesIO()
+        super().save(archive, exclude=exclude, include=include)
+        state = {"discriminator": self.discriminator.state_dict(),
+                 "discriminator.optimizer": self.discriminator.optimizer.state_dict()}
+        with zipfile.ZipFile(archive, mode="a") as zip_file:
+            with zip_file.open(DISCRIMINATOR_MEMBER, "w", force_zip64=True) as member:
+                th.save(state, member)
         file = open_path(path, "w", verbose=0, suffix="zip")
         try:
-            file.write(archive_bytes.getvalue())
+            file.write(archive.getvalue())
         finally:
             if isinstance(path, (str, pathlib.Path)):
                 file.close()
@@ -733,47 +735,19 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         """
         members, data = _peek_zip(path)
         name = _describe_path(path)
-        if data is not None and not _is_goalgail_data(data):
-            raise ValueError(
-                f"{name} was saved by {_guess_algorithm(data)}, not {cls.__name__}: it has no goalGAIL settings "
-                "(mode, demo_batch_size, gail_weight, ...) and no discriminator; load it with that algorithm's class"
-            )
-        saved_module, own_module = _policy_module(data), cls.policy_aliases["MultiInputPolicy"].__module__
-        saved_learner = data.get("goalgail_learner") if data is not None else None
-        if data is not None and saved_learner is None and saved_module == own_module:
-            saved_learner = _guess_goalgail_learner(data)  # zips saved before the learner class was recorded
-        if saved_learner is not None and saved_learner != cls.__qualname__:
-            raise ValueError(
-                f"{name} was saved by {saved_learner}, not by {cls.__qualname__}: load it with "
-                f"{saved_learner}.load (its learner's settings, e.g. TD3's policy_delay and target noise, would "
-                "otherwise train under another algorithm)"
-            )
-        if saved_module and saved_module != own_module:
-            raise ValueError(
-                f"{name} was saved by a goalGAIL learner with a policy from {saved_module}, not by {cls.__name__} "
-                f"(policy from {own_module}); load it with the class that saved it"
-            )
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
-        if model.discriminator is None:
-            if DISCRIMINATOR_MEMBER in members:
-                warnings.warn(
-                    f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2
-                )
+        if data is not None:
+            _check_saved_by(cls, data, name)
+        model = super().load(path, env=env, device=device, custom_objects=custom_objects,
+                             print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        if DISCRIMINATOR_MEMBER in members and model.discriminator is None:
+            warnings.warn(f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2)
         elif DISCRIMINATOR_MEMBER in members:
             model._set_discriminator_state(_read_discriminator_member(path, model.device), source=name)
-        elif "discriminator.pth" not in members and data is not None and data.get("mode") in ("goalgail", "gail"):
+        elif "discriminator.pth" not in members and data is not None and MODES[data["mode"]].discriminator:
             # (earlier layout: discriminator.pth, loaded by set_parameters; a model saved in mode "her" and loaded
             # with a discriminator mode starts with a fresh discriminator)
             raise ValueError(
-                f"{name} is a {cls.__name__} model in mode {data.get('mode')!r} but holds no discriminator state "
+                f"{name} is a {cls.__name__} model in mode {data['mode']!r} but holds no discriminator state "
                 f"(neither {DISCRIMINATOR_MEMBER} nor discriminator.pth): the file is incomplete"
             )
         return model
@@ -784,26 +758,21 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         exact_match: bool = True,
         device: th.device | str = "auto",
     ) -> None:
-        """SB3's ``set_parameters`` that also takes the discriminator's state.
-
-        From a zip, the discriminator is restored from its member; in a dict (and in zips of the earlier layout),
-        the entries ``"discriminator"`` and ``"discriminator.optimizer"`` are taken out and loaded into the
-        discriminator, the rest goes to SB3 (``exact_match`` then checks the learner's parts).
+        """SB3's ``set_parameters`` that also takes the discriminator's state: the entries ``"discriminator"`` and
+        ``"discriminator.optimizer"`` of a dict or of a zip (its member, or its ``.pth`` in the earlier layout) go to
+        the discriminator, the rest to SB3's (``exact_match`` then checks the learner's parts).
 
         :param load_path_or_dict: A zip saved by :meth:`save`, or a dict of state dicts
         :param exact_match: Require every part of the learner (and every discriminator parameter given) to be present
         :param device: Device to load the tensors on
         """
-        disc_state: dict[str, Any] = {}
         if isinstance(load_path_or_dict, dict):
             params = dict(load_path_or_dict)
         else:
-            _, params, _ = load_from_zip_file(load_path_or_dict, device=device, load_data=False)
+            params = load_from_zip_file(load_path_or_dict, device=device, load_data=False)[1]
             if DISCRIMINATOR_MEMBER in _peek_zip(load_path_or_dict, read_data=False)[0]:
-                disc_state = _read_discriminator_member(load_path_or_dict, get_device(device))
-        for key in _DISCRIMINATOR_STATE_NAMES:
-            if key in params:
-                disc_state[key] = params.pop(key)
+                params.update(_read_discriminator_member(load_path_or_dict, get_device(device)))
+        disc_state = {key: params.pop(key) for key in ("discriminator", "discriminator.optimizer") if key in params}
         super().set_parameters(params, exact_match=exact_match, device=device)
         if disc_state:
             self._set_discriminator_state(disc_state, strict=exact_match)
@@ -815,7 +784,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
     ) -> None:
         """SB3's ``load_replay_buffer``, refusing a buffer the mode cannot train from.
 
-        Every mode but ``"her"`` needs a :class:`DemoHerReplayBuffer` (it holds and relabels the demonstrations):
+        Every mode with demonstrations needs a :class:`DemoHerReplayBuffer` (it holds and relabels the demonstrations):
         a plain ``HerReplayBuffer`` (saved by SB3's DDPG / SAC + HER) would make ``learn`` fail later. The buffer in
         use is kept in that case.
 
@@ -825,7 +794,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         """
         previous = self.replay_buffer
         super().load_replay_buffer(path, truncate_last_traj=truncate_last_traj)
-        if self.mode != "her" and not isinstance(self.replay_buffer, DemoHerReplayBuffer):
+        if self.parts.demos and not isinstance(self.replay_buffer, DemoHerReplayBuffer):
             found = type(self.replay_buffer).__name__
             self.replay_buffer = previous
             raise ValueError(
@@ -836,8 +805,6 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         self._connect_buffer()
 
 
-# Names of the discriminator's state, as ``set_parameters`` dict entries and in the zip member.
-_DISCRIMINATOR_STATE_NAMES = ("discriminator", "discriminator.optimizer")
 # Not a ``.pth``: SB3's ``load_from_zip_file`` (hence DDPG.load) only reads those, and ignores this one.
 DISCRIMINATOR_MEMBER = "goalgail_discriminator.pt"
 # Saved attributes every GoalGAIL zip has and other algorithms' zips do not.
@@ -922,37 +889,47 @@ def _read_discriminator_member(path: str | pathlib.Path | io.BufferedIOBase, dev
             file.close()
 
 
-def _is_goalgail_data(data: dict[str, Any]) -> bool:
-    return all(key in data for key in _GOALGAIL_DATA_KEYS)
+def _check_saved_by(cls: type[GoalGAILMixin], data: dict[str, Any], name: str) -> None:
+    """Raise ValueError unless the zip's raw ``data`` was saved by ``cls``, naming the class that saved it.
+
+    The learner class is the recorded ``goalgail_learner``; in zips saved before it was recorded it is told from the
+    settings (DDPG and TD3 share one policy class). Other algorithms' zips have none of goalGAIL's settings.
+    """
+    policy = data.get("policy_class")
+    saved_module = policy.get("__module__", "") if isinstance(policy, dict) else ""
+    own_module = cls.policy_aliases["MultiInputPolicy"].__module__
+    if not all(key in data for key in _GOALGAIL_DATA_KEYS):
+        guess = _guess_algorithm(data) or "another algorithm"
+        raise ValueError(
+            f"{name} was saved by {guess}{f' (policy from {saved_module})' if saved_module else ''}, not "
+            f"{cls.__name__}: it has no goalGAIL settings (mode, demo_batch_size, gail_weight, ...) and no "
+            "discriminator; load it with that algorithm's class"
+        )
+    saved_learner = data.get("goalgail_learner")
+    if saved_learner is None and saved_module == own_module:
+        saved_learner = {"DDPG": "GoalGAIL", "TD3": "GoalGAILTD3"}.get(_guess_algorithm(data) or "")
+    if saved_learner is not None and saved_learner != cls.__qualname__:
+        raise ValueError(
+            f"{name} was saved by {saved_learner}, not by {cls.__qualname__}: load it with {saved_learner}.load (its "
+            "learner's settings, e.g. TD3's policy_delay and target noise, would otherwise train under another "
+            "algorithm)"
+        )
+    if saved_module and saved_module != own_module:
+        raise ValueError(
+            f"{name} was saved by a goalGAIL learner with a policy from {saved_module}, not by {cls.__name__} "
+            f"(policy from {own_module}); load it with the class that saved it"
+        )
 
 
-def _policy_module(data: dict[str, Any] | None) -> str:
-    """The module of the policy class a zip's ``data`` names ("" if unknown)."""
-    policy = data.get("policy_class") if data is not None else None
-    return policy.get("__module__", "") if isinstance(policy, dict) else ""
-
-
-def _guess_goalgail_learner(data: dict[str, Any]) -> str | None:
-    """The goalGAIL learner of a zip that does not record it, from its settings: DDPG is TD3 with
-    ``policy_delay=1`` and no target noise (SB3's DDPG); ``None`` where the settings do not tell."""
-    if "policy_delay" not in data:
-        return None
-    ddpg = data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0
-    return "GoalGAIL" if ddpg else "GoalGAILTD3"
-
-
-def _guess_algorithm(data: dict[str, Any]) -> str:
-    """Name the SB3 algorithm that most likely saved ``data`` (the zip stores no class name), for messages."""
-    module = _policy_module(data)
+def _guess_algorithm(data: dict[str, Any]) -> str | None:
+    """The SB3 algorithm that most likely saved ``data`` (the zip stores no class name; DDPG is TD3 with
+    ``policy_delay=1`` and no target noise), None where its settings do not tell."""
     if "ent_coef" in data:
-        guess = "SAC"
-    elif "policy_delay" in data:
-        delay_one = data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0
-        guess = "DDPG" if delay_one else "TD3"
-    elif "exploration_rate" in data:
-        guess = "DQN"
-    elif "gae_lambda" in data:
-        guess = "PPO" if "n_epochs" in data else "A2C"
-    else:
-        guess = "another algorithm"
-    return f"{guess} (policy from {module})" if module else guess
+        return "SAC"
+    if "policy_delay" in data:
+        return "DDPG" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "TD3"
+    if "exploration_rate" in data:
+        return "DQN"
+    if "gae_lambda" in data:
+        return "PPO" if "n_epochs" in data else "A2C"
+    return None

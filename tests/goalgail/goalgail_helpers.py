@@ -110,7 +110,7 @@ TINY: dict[str, Any] = dict(
     demo_batch_size=4,
     buffer_size=200,
     policy_kwargs=dict(net_arch=[8]),
-    disc_net_arch=(8,),
+    discriminator_kwargs=dict(net_arch=(8,)),
     device="cpu",
     seed=0,
 )

@@ -32,7 +32,7 @@ FAST = dict(
     train_freq=(1, "episode"),
     gradient_steps=10,
     policy_kwargs=dict(net_arch=[32, 32]),
-    disc_net_arch=(32, 32),
+    discriminator_kwargs=dict(net_arch=(32, 32)),
     device="cpu",
 )
 
@@ -249,7 +249,7 @@ def test_goalgail_learns_fetch_reach_from_five_demos(demos) -> None:
         tau=0.05,
         gamma=0.98,
         policy_kwargs=dict(net_arch=[64, 64]),
-        disc_net_arch=(64, 64),
+        discriminator_kwargs=dict(net_arch=(64, 64)),
         action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)),
         seed=0,
         device="cpu",

@@ -70,7 +70,11 @@ class NoComputeRewardEnv(gym.Env):
         ("gail_weight_anneal_epochs", 0, "gail_weight_anneal_epochs must be an int >= 1, got 0"),
         ("demo_batch_size", 2.5, "demo_batch_size must be an int >= 0, got 2.5"),
         ("n_disc_updates", 1.5, "n_disc_updates must be an int >= 0, got 1.5"),
-        ("disc_net_arch", (8, 0), "disc_net_arch[1] must be an int >= 1, got 0"),
+        ("discriminator_kwargs", dict(net_arch=(8, 0)),
+         "discriminator_kwargs['net_arch'][1] must be an int >= 1, got 0"),
+        ("discriminator_kwargs", dict(net_arch=(8,), hidden=3),
+         "unknown discriminator_kwargs ['hidden']: expected some of ('net_arch', 'activation_fn', 'use_achieved_goal', "
+         "'normalize_input', 'clip_input')"),
     ],
 )
 def test_bad_goalgail_argument_raises_at_construction(name: str, value: Any, message: str) -> None:
@@ -231,7 +235,8 @@ def test_load_by_another_goalgail_learner_names_both(tmp_path) -> None:
 
     venv = _venv()
     kwargs = dict(demonstrations=counting_demos(2), learning_starts=10, batch_size=8, demo_batch_size=4,
-                  buffer_size=200, policy_kwargs=dict(net_arch=[8]), disc_net_arch=[8], device="cpu")
+                  buffer_size=200, policy_kwargs=dict(net_arch=[8]), discriminator_kwargs=dict(net_arch=[8]),
+                  device="cpu")
     td3_path, ddpg_path = tmp_path / "t.zip", tmp_path / "d.zip"
     GoalGAILTD3("MultiInputPolicy", venv, **kwargs).save(td3_path)
     GoalGAIL("MultiInputPolicy", venv, **kwargs).save(ddpg_path)

@@ -382,7 +382,7 @@ def test_learner_learns_fetch_reach_from_five_demos(
         demonstrations=fetch_demos,
         mode=mode,
         demo_batch_size=32,
-        disc_net_arch=(64, 64),
+        discriminator_kwargs=dict(net_arch=(64, 64)),
         **extra,
     )
     before = fetch_reach_success_rate(model, venv)
