@@ -35,7 +35,8 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
 from stable_baselines3.td3.policies import MultiInputPolicy as TD3MultiInputPolicy
 
-from sb3_goalgan.goalgail.mixin import DISCRIMINATOR_MEMBER, MODES, GoalGAILMixin
+from sb3_goalgan.goalgail.mixin import MODES, GoalGAILMixin
+from sb3_goalgan.goalgail.saving import DISCRIMINATOR_MEMBER
 
 __all__ = [
     "ALGOS",

@@ -36,13 +36,11 @@ learner + ``HerReplayBuffer``.
 from __future__ import annotations
 
 import io
-import json
 import math
 import numbers
 import os
 import pathlib
 import warnings
-import zipfile
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, NamedTuple, TypeVar
 
@@ -50,7 +48,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import load_from_zip_file, open_path
+from stable_baselines3.common.save_util import load_from_zip_file, recursive_getattr
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, MaybeCallback
 from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecEnv
@@ -66,6 +64,14 @@ from sb3_goalgan.goalgail.discriminator import (
     GoalDiscriminator,
     discriminator_loss,
     gail_reward,
+)
+from sb3_goalgan.goalgail.saving import (
+    DISCRIMINATOR_MEMBER,
+    DISCRIMINATOR_STATE,
+    check_saved_by,
+    describe_path,
+    read_zip,
+    write_zip,
 )
 from sb3_goalgan.goals.base import check_goal_observation_space
 
@@ -653,33 +659,13 @@ class GoalGAILMixin(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------ save / load
     #
-    # Everything but the discriminator is saved by SB3's own ``save``: the settings, the demonstrations, the annealing
-    # state (``num_timesteps``) and ``goalgail_learner`` are attributes stored in ``data``; the hooks and per-call
-    # statistics are left out by ``_excluded_save_params``. The discriminator and its optimiser are not in
-    # ``_get_torch_save_params``: SB3 writes those as ``<name>.pth`` members and hands every ``.pth`` of a zip to
-    # ``set_parameters``, whose DDPG version refuses an unknown ``discriminator`` (and its DQN fallback then raises
-    # ``KeyError: 'policy.optimizer'``), so ``DDPG.load`` could not read a GoalGAIL zip's policy. Their state is the
-    # member ``goalgail_discriminator.pt`` instead (read with ``weights_only=True``), which SB3 ignores.
+    # SB3's ``save`` / ``load`` store everything but the discriminator (attributes in ``data``; hooks and per-call
+    # statistics left out by ``_excluded_save_params``). The discriminator is one zip member of its own, so that
+    # ``DDPG.load`` still reads a GoalGAIL zip (see :mod:`sb3_goalgan.goalgail.saving`).
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "discriminator", "_bc_hook", "_target_q_hook", "_pending_demo",
                 "_sample_stats", "last_train_stats"]
-
-    def _set_discriminator_state(self, state: dict[str, Any], strict: bool = True, source: str = "") -> None:
-        """Load the discriminator's (and, if given, its optimiser's) state dict.
-
-        :param state: ``{"discriminator": ..., "discriminator.optimizer": ...}``
-        :param strict: ``load_state_dict``'s ``strict`` for the discriminator module
-        :param source: Where the state comes from, for the error message
-        """
-        if self.discriminator is None:
-            raise ValueError(
-                f"{source or 'the parameters'} hold a discriminator, but this {type(self).__name__} "
-                f"(mode={self.mode!r}) has none"
-            )
-        self.discriminator.load_state_dict(state["discriminator"], strict=strict)
-        if "discriminator.optimizer" in state:
-            self.discriminator.optimizer.load_state_dict(state["discriminator.optimizer"])
 
     def save(
         self,
@@ -697,17 +683,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             return super().save(path, exclude=exclude, include=include)
         archive = io.BytesIO()
         super().save(archive, exclude=exclude, include=include)
-        state = {"discriminator": self.discriminator.state_dict(),
-                 "discriminator.optimizer": self.discriminator.optimizer.state_dict()}
-        with zipfile.ZipFile(archive, mode="a") as zip_file:
-            with zip_file.open(DISCRIMINATOR_MEMBER, "w", force_zip64=True) as member:
-                th.save(state, member)
-        file = open_path(path, "w", verbose=0, suffix="zip")
-        try:
-            file.write(archive.getvalue())
-        finally:
-            if isinstance(path, (str, pathlib.Path)):
-                file.close()
+        write_zip(path, archive, {name: recursive_getattr(self, name).state_dict() for name in DISCRIMINATOR_STATE})
 
     @classmethod
     def load(  # type: ignore[override]
@@ -733,16 +709,16 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             learner (e.g. ``GoalGAILSAC`` for ``GoalGAIL.load``), or lacks the state of the discriminator its settings
             need
         """
-        members, data = _peek_zip(path)
-        name = _describe_path(path)
+        members, data, disc_state = read_zip(path, get_device(device))
+        name = describe_path(path)
         if data is not None:
-            _check_saved_by(cls, data, name)
+            check_saved_by(cls, data, name)
         model = super().load(path, env=env, device=device, custom_objects=custom_objects,
                              print_system_info=print_system_info, force_reset=force_reset, **kwargs)
-        if DISCRIMINATOR_MEMBER in members and model.discriminator is None:
+        if disc_state and model.discriminator is None:
             warnings.warn(f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2)
-        elif DISCRIMINATOR_MEMBER in members:
-            model._set_discriminator_state(_read_discriminator_member(path, model.device), source=name)
+        elif disc_state:
+            model._set_discriminator_state(disc_state, source=name)
         elif "discriminator.pth" not in members and data is not None and MODES[data["mode"]].discriminator:
             # (earlier layout: discriminator.pth, loaded by set_parameters; a model saved in mode "her" and loaded
             # with a discriminator mode starts with a fresh discriminator)
@@ -770,12 +746,27 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             params = dict(load_path_or_dict)
         else:
             params = load_from_zip_file(load_path_or_dict, device=device, load_data=False)[1]
-            if DISCRIMINATOR_MEMBER in _peek_zip(load_path_or_dict, read_data=False)[0]:
-                params.update(_read_discriminator_member(load_path_or_dict, get_device(device)))
-        disc_state = {key: params.pop(key) for key in ("discriminator", "discriminator.optimizer") if key in params}
+            params.update(read_zip(load_path_or_dict, get_device(device))[2])
+        disc_state = {key: params.pop(key) for key in DISCRIMINATOR_STATE if key in params}
         super().set_parameters(params, exact_match=exact_match, device=device)
         if disc_state:
             self._set_discriminator_state(disc_state, strict=exact_match)
+
+    def _set_discriminator_state(self, state: dict[str, Any], strict: bool = True, source: str = "") -> None:
+        """Load the discriminator's (and, if given, its optimiser's) state dict.
+
+        :param state: ``{"discriminator": ..., "discriminator.optimizer": ...}``
+        :param strict: ``load_state_dict``'s ``strict`` for the discriminator module
+        :param source: Where the state comes from, for the error message
+        """
+        if self.discriminator is None:
+            raise ValueError(
+                f"{source or 'the parameters'} hold a discriminator, but this {type(self).__name__} "
+                f"(mode={self.mode!r}) has none"
+            )
+        self.discriminator.load_state_dict(state["discriminator"], strict=strict)
+        if "discriminator.optimizer" in state:
+            self.discriminator.optimizer.load_state_dict(state["discriminator.optimizer"])
 
     def load_replay_buffer(
         self,
@@ -798,17 +789,11 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             found = type(self.replay_buffer).__name__
             self.replay_buffer = previous
             raise ValueError(
-                f"{_describe_path(path)} holds a {found}, but {type(self).__name__} mode={self.mode!r} needs a "
+                f"{describe_path(path)} holds a {found}, but {type(self).__name__} mode={self.mode!r} needs a "
                 "DemoHerReplayBuffer (it holds and relabels the demonstrations): load the buffer saved by a goalGAIL "
                 "model, or use mode='her'"
             )
         self._connect_buffer()
-
-
-# Not a ``.pth``: SB3's ``load_from_zip_file`` (hence DDPG.load) only reads those, and ignores this one.
-DISCRIMINATOR_MEMBER = "goalgail_discriminator.pt"
-# Saved attributes every GoalGAIL zip has and other algorithms' zips do not.
-_GOALGAIL_DATA_KEYS = ("mode", "demo_batch_size", "gail_weight")
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
@@ -857,79 +842,3 @@ def _check_goal_env(env: VecEnv) -> None:
             f"GoalGAIL needs a goal env with compute_reward(achieved_goal, desired_goal, info) (HER and the "
             f"demonstrations' relabelling recompute rewards with it): {which} has no compute_reward"
         )
-
-
-def _describe_path(path: Any) -> str:
-    return os.fspath(path) if isinstance(path, (str, os.PathLike)) else f"the file object {path!r}"
-
-
-def _peek_zip(path: str | pathlib.Path | io.BufferedIOBase, read_data: bool = True) -> tuple[list[str], dict | None]:
-    """The member names of a model zip and its raw ``data`` JSON (not deserialised); ``([], None)`` if the file is
-    no zip (SB3's ``load`` then raises its own error)."""
-    file = open_path(path, "r", verbose=0, suffix="zip")
-    try:
-        with zipfile.ZipFile(file) as archive:
-            members = archive.namelist()
-            data = json.loads(archive.read("data")) if read_data and "data" in members else None
-    except zipfile.BadZipFile:
-        return [], None
-    finally:
-        if isinstance(path, (str, pathlib.Path)):
-            file.close()
-    return members, data
-
-
-def _read_discriminator_member(path: str | pathlib.Path | io.BufferedIOBase, device: th.device) -> dict[str, Any]:
-    file = open_path(path, "r", verbose=0, suffix="zip")
-    try:
-        with zipfile.ZipFile(file) as archive, archive.open(DISCRIMINATOR_MEMBER) as member:
-            return th.load(member, map_location=device, weights_only=True)
-    finally:
-        if isinstance(path, (str, pathlib.Path)):
-            file.close()
-
-
-def _check_saved_by(cls: type[GoalGAILMixin], data: dict[str, Any], name: str) -> None:
-    """Raise ValueError unless the zip's raw ``data`` was saved by ``cls``, naming the class that saved it.
-
-    The learner class is the recorded ``goalgail_learner``; in zips saved before it was recorded it is told from the
-    settings (DDPG and TD3 share one policy class). Other algorithms' zips have none of goalGAIL's settings.
-    """
-    policy = data.get("policy_class")
-    saved_module = policy.get("__module__", "") if isinstance(policy, dict) else ""
-    own_module = cls.policy_aliases["MultiInputPolicy"].__module__
-    if not all(key in data for key in _GOALGAIL_DATA_KEYS):
-        guess = _guess_algorithm(data) or "another algorithm"
-        raise ValueError(
-            f"{name} was saved by {guess}{f' (policy from {saved_module})' if saved_module else ''}, not "
-            f"{cls.__name__}: it has no goalGAIL settings (mode, demo_batch_size, gail_weight, ...) and no "
-            "discriminator; load it with that algorithm's class"
-        )
-    saved_learner = data.get("goalgail_learner")
-    if saved_learner is None and saved_module == own_module:
-        saved_learner = {"DDPG": "GoalGAIL", "TD3": "GoalGAILTD3"}.get(_guess_algorithm(data) or "")
-    if saved_learner is not None and saved_learner != cls.__qualname__:
-        raise ValueError(
-            f"{name} was saved by {saved_learner}, not by {cls.__qualname__}: load it with {saved_learner}.load (its "
-            "learner's settings, e.g. TD3's policy_delay and target noise, would otherwise train under another "
-            "algorithm)"
-        )
-    if saved_module and saved_module != own_module:
-        raise ValueError(
-            f"{name} was saved by a goalGAIL learner with a policy from {saved_module}, not by {cls.__name__} "
-            f"(policy from {own_module}); load it with the class that saved it"
-        )
-
-
-def _guess_algorithm(data: dict[str, Any]) -> str | None:
-    """The SB3 algorithm that most likely saved ``data`` (the zip stores no class name; DDPG is TD3 with
-    ``policy_delay=1`` and no target noise), None where its settings do not tell."""
-    if "ent_coef" in data:
-        return "SAC"
-    if "policy_delay" in data:
-        return "DDPG" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "TD3"
-    if "exploration_rate" in data:
-        return "DQN"
-    if "gae_lambda" in data:
-        return "PPO" if "n_epochs" in data else "A2C"
-    return None
