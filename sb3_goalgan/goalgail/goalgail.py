@@ -15,6 +15,9 @@ mode            agent HER relabelling  demos in the batch  discriminator reward 
 [1] Nair, McGrew, Andrychowicz, Zaremba, Abbeel, "Overcoming Exploration in Reinforcement Learning with
 Demonstrations", ICRA 2018.
 
+The table is :data:`~sb3_goalgan.goalgail.mixin.MODES` (a :class:`~sb3_goalgan.goalgail.mixin.ModeParts` per
+mode): the mixin, and code that picks a method's inputs, ask it what a mode turns on instead of testing its name.
+
 :class:`GoalGAIL` is the paper's learner (DDPG); :class:`GoalGAILTD3`, :class:`GoalGAILSAC` and
 :class:`GoalGAILTQC` (what SB3 users pick for Fetch: rl-zoo3's FetchPickAndPlace config is TQC + HER) run the same
 parts. None of them has a ``train`` loop of its own: the learner's SB3 ``train`` runs unchanged, goalGAIL enters

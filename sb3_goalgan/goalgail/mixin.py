@@ -202,10 +202,10 @@ class GoalGAILMixin(OffPolicyAlgorithm):
 
     Every goalGAIL argument is checked by the constructor (ValueError naming it: finite numbers, probabilities in
     [0, 1], decay in (0, 1], weights and scales >= 0, counts as ints), and so is the env (a goal env with
-    ``compute_reward``; also by ``set_env`` and ``load``). ``save`` stores the discriminator and its optimiser in
-    a zip member of their own (``goalgail_discriminator.pt``), so that the ``.pth`` entries are the learner's and
-    e.g. ``DDPG.load`` reads a GoalGAIL zip (its policy); ``load`` refuses zips of other algorithms and of other
-    goalGAIL learners.
+    ``compute_reward``; also by ``set_env`` and ``load``). ``save`` is SB3's, plus the discriminator and its
+    optimiser in a zip member of their own, so that the ``.pth`` entries are the learner's and e.g. ``DDPG.load``
+    reads a GoalGAIL zip (its policy; see :mod:`sb3_goalgan.goalgail.saving`); ``load`` refuses zips of other
+    algorithms and of other goalGAIL learners.
     """
 
     replay_buffer: DemoHerReplayBuffer | HerReplayBuffer  # type: ignore[assignment]
@@ -342,7 +342,10 @@ class GoalGAILMixin(OffPolicyAlgorithm):
         unknown = sorted(set(self.discriminator_kwargs) - set(DISCRIMINATOR_KWARGS))
         if unknown:
             raise ValueError(f"unknown discriminator_kwargs {unknown}: expected some of {DISCRIMINATOR_KWARGS}")
-        for i, units in enumerate(self.discriminator_kwargs.get("net_arch", ())):
+        net_arch = self.discriminator_kwargs.get("net_arch", ())
+        if not isinstance(net_arch, (list, tuple)):
+            raise ValueError(f"discriminator_kwargs['net_arch'] must be a list of layer sizes, got {net_arch!r}")
+        for i, units in enumerate(net_arch):
             _check_int(f"discriminator_kwargs['net_arch'][{i}]", units, 1)
         _check_number("demo_relabel_prob", self.demo_relabel_prob, 0.0, 1.0)
         _check_number("disc_learning_rate", self.disc_learning_rate, 0.0, low_open=True)

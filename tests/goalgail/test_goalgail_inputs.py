@@ -72,6 +72,8 @@ class NoComputeRewardEnv(gym.Env):
         ("n_disc_updates", 1.5, "n_disc_updates must be an int >= 0, got 1.5"),
         ("discriminator_kwargs", dict(net_arch=(8, 0)),
          "discriminator_kwargs['net_arch'][1] must be an int >= 1, got 0"),
+        ("discriminator_kwargs", dict(net_arch=8),
+         "discriminator_kwargs['net_arch'] must be a list of layer sizes, got 8"),
         ("discriminator_kwargs", dict(net_arch=(8,), hidden=3),
          "unknown discriminator_kwargs ['hidden']: expected some of ('net_arch', 'activation_fn', 'use_achieved_goal', "
          "'normalize_input', 'clip_input')"),
@@ -300,3 +302,21 @@ def test_nan_observations_stop_add_naming_the_key() -> None:
     with pytest.raises(NonFiniteError, match=r"next_obs\['desired_goal'\] is not finite .* for env index 1 at step 1"):
         buffer.add(obs, bad, *args)
     assert buffer.pos == 1  # nothing of the bad step was stored
+
+
+def test_discriminator_kwargs_build_the_discriminator_and_are_saved(tmp_path) -> None:
+    venv = _venv()
+    disc_kwargs = dict(net_arch=(6, 5), activation_fn=th.nn.ReLU, use_achieved_goal=False, normalize_input=False)
+    model = _goalgail(venv, discriminator_kwargs=disc_kwargs).learn(30)
+    path = tmp_path / "goalgail.zip"
+    model.save(path)
+    loaded = GoalGAIL.load(path, env=venv, device="cpu")
+    assert loaded.discriminator_kwargs == disc_kwargs
+    obs_dim = venv.observation_space["observation"].shape[0]
+    goal_dim = venv.observation_space["desired_goal"].shape[0]
+    for disc in (model.discriminator, loaded.discriminator):
+        assert disc.input_dim == 2 * obs_dim + goal_dim  # s = observation only, for s and s'
+        assert not disc.normalize_input and int(disc.input_count) == 0
+        widths = [layer.out_features for layer in disc.net if isinstance(layer, th.nn.Linear)]
+        assert widths == [6, 5, 1] and sum(isinstance(layer, th.nn.ReLU) for layer in disc.net) == 2
+    assert_same_discriminator(model, loaded, model.replay_buffer.sample_discriminator(8, 8))
