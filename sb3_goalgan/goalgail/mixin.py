@@ -104,6 +104,9 @@ REWARD_COMBINES = ("mix", "add")
 WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
 # Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
 _OWN_BUFFER_KWARGS = ("demo_batch_size", "demo_relabel_prob")
+# The discriminator settings of zips saved before ``discriminator_kwargs``, and their keys there.
+_FLAT_DISCRIMINATOR_SETTINGS = {f"disc_{key}": key for key in ("net_arch", "activation_fn", "use_achieved_goal",
+                                                                "normalize_input")}
 # Per-call training statistics, recorded as ``train/<name>`` at the end of ``train``.
 _SAMPLE_STATS = ("gail_reward_mean", "bc_loss", "bc_q_filter_accept", "target_q_clipped")
 
@@ -410,6 +413,10 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             )
 
     def _setup_model(self) -> None:
+        # A zip saved before ``discriminator_kwargs`` restores the four flat settings it replaced: move them there.
+        for old, key in _FLAT_DISCRIMINATOR_SETTINGS.items():
+            if old in self.__dict__:
+                self.discriminator_kwargs = {**self.discriminator_kwargs, key: self.__dict__.pop(old)}
         self._check_setup()
         if self.replay_buffer_class is None:
             self.replay_buffer_class = DemoHerReplayBuffer

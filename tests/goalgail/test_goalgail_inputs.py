@@ -320,3 +320,23 @@ def test_discriminator_kwargs_build_the_discriminator_and_are_saved(tmp_path) ->
         widths = [layer.out_features for layer in disc.net if isinstance(layer, th.nn.Linear)]
         assert widths == [6, 5, 1] and sum(isinstance(layer, th.nn.ReLU) for layer in disc.net) == 2
     assert_same_discriminator(model, loaded, model.replay_buffer.sample_discriminator(8, 8))
+
+
+def test_zip_saved_with_the_flat_discriminator_settings_loads(tmp_path) -> None:
+    venv = _venv()
+    model = _goalgail(venv, discriminator_kwargs=dict(net_arch=[6], use_achieved_goal=False)).learn(30)
+    path, old = tmp_path / "goalgail.zip", tmp_path / "goalgail_flat.zip"
+    model.save(path)
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(old, "w") as dst:
+        for member in src.namelist():
+            raw = src.read(member)
+            if member == "data":
+                data = json.loads(raw)
+                del data["discriminator_kwargs"]
+                data.update(disc_net_arch=[6], disc_use_achieved_goal=False)
+                raw = json.dumps(data).encode()
+            dst.writestr(member, raw)
+    loaded = GoalGAIL.load(old, env=venv, device="cpu")
+    assert loaded.discriminator_kwargs == dict(net_arch=[6], use_achieved_goal=False)
+    assert not hasattr(loaded, "disc_net_arch")
+    assert_same_discriminator(model, loaded, model.replay_buffer.sample_discriminator(8, 8))
