@@ -30,7 +30,7 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
            methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
            command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass{n}D-v0 --methods goalgan uniform "
                    "uniform_l2 fit_all oracle --seeds 0 1 2"
-                   # Three more Goal GAN seeds in 4-D (session 13), run to the same 600k as its variants.
+                   # Three more Goal GAN seeds in 4-D, run to the same 600k as its variants.
                    + ("` and `" f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
                       "--seeds 3 4 5 --steps 600000" if n == 4 else ""))
       for n in range(2, 7)),
@@ -67,7 +67,7 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
       for title, suite, env in [("Multi-path maze, SAC + HER", "medium_sac", "PointMaze_Medium-v3"),
                                 ("Large maze, SAC + HER", "large_sac", "PointMaze_Large-v3"),
                                 ("Ant U-maze, SAC + HER", "antumaze_sac", "AntMaze_UMaze-v5")]),
-    # 200 goals per iteration (sessions 23-24): the multi-path maze's variant with three finished seeds.
+    # 200 goals per iteration: the multi-path maze's variant with three finished seeds.
     dict(title="Multi-path maze, SAC + HER: Goal GAN with 200 goals per iteration", suite="medium_sac",
          env="PointMaze_Medium-v3", methods=["medium_sac-ngoals200/goalgan", "goalgan", "uniform_feasible", "mega",
                                              "uniform"],

@@ -1,8 +1,8 @@
 """Goal-space geometry for the curriculum: keeping noisy goals inside the goal box, and where the goals found so far
 reach (the frontier push of :class:`~sb3_goalgan.goalgan.callback.GoalGANCallback`).
 
-Both answer failure modes measured with SAC + HER on the multi-path maze (``benchmarks/results/goalgan/README.md``,
-session 24): clipping noisy goals to the box piles 15-28 % of a goal set onto the box's edge (wall faces, never
+Both answer failure modes measured with SAC + HER on the multi-path maze (``benchmarks/results/goalgan/README.md``):
+clipping noisy goals to the box piles 15-28 % of a goal set onto the box's edge (wall faces, never
 reachable), and a GAN whose goals all stay GOID can stop spreading, so that one region of the maze is never proposed
 while the stall rule, which watches only the GOID share, stays silent.
 """
