@@ -279,7 +279,8 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
 
     Each ``rows`` entry: ``title``, ``suite``, ``env`` (as in the CSV names), ``methods`` (the first is the one
     compared with each other), ``threshold``, ``command`` and optionally ``at`` (env steps; default: the last step
-    every seed of every method reached). A method ``"<suite>/<method>"`` is read from another suite of the same
+    every seed of every method reached) and ``plot`` (a path the title links to: the comparison's curves). A
+    method ``"<suite>/<method>"`` is read from another suite of the same
     env (e.g. a ``--tag`` variant, ``"umaze_trpo-predictor/goalgan"``) and shown under that name. A comparison is
     stated only where the 95% intervals separate: of the values at that step, and (:func:`sooner`) of the env steps
     to the threshold.
@@ -329,7 +330,8 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
             for first, second in ((head, other), (other, head)):
                 if sooner(to[first], to[second]):
                     verdicts[-1] += f" (sooner to {row['threshold']}: {first})"
-        lines.append(f"| {row['title']} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
+        title = f"[{row['title']}]({row['plot']})" if row.get("plot") else row["title"]  # its curves' PNG
+        lines.append(f"| {title} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
                      f"| {'; '.join(verdicts) or '-'} |")
     if len(lines) == 2:
         lines = [f"No comparison rests on {min_seeds} finished seeds yet."]

@@ -34,6 +34,11 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
                    + ("` and `" f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
                       "--seeds 3 4 5 --steps 600000" if n == 4 else ""))
       for n in range(2, 7)),
+    *(dict(title=f"Point mass {n}-D, PPO (8 envs)", suite="pointmass_ppo", env=f"sb3_goalgan_PointMass{n}D-v0",
+           methods=["goalgan", "uniform", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
+           command=f"{_RUN} --suite pointmass_ppo --envs sb3_goalgan/PointMass{n}D-v0 --methods goalgan uniform "
+                   "uniform_l2 fit_all oracle --seeds 0 1 2")
+      for n in range(2, 7)),
     dict(title="U-maze, fixed start, TRPO", suite="umaze_trpo", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
          command=f"{_RUN} --suite umaze_trpo --methods goalgan uniform_feasible uniform_l2 fit_all oracle "
@@ -227,6 +232,10 @@ def write_readme(readme: str, results: str, areas: Sequence[str] = ("goalgan", "
     for area in areas:
         metric, rows = HEADLINES[area]
         groups = load_groups(os.path.join(results, area), metric, finished_only=True)
+        # Each row's title links to its curves (plot_area's PNG of the suite and env), relative to the README.
+        pngs = {id(row): os.path.join(results, area, f"{row['suite']}__{row['env']}.png") for row in rows}
+        rows = [dict(row, plot=os.path.relpath(pngs[id(row)], os.path.dirname(os.path.abspath(readme))))
+                if os.path.exists(pngs[id(row)]) else row for row in rows]
         if not replace_marked_block(readme, *README_MARKERS[area], headline_table(groups, rows, metric)):
             raise SystemExit(f"{readme} has no {' / '.join(README_MARKERS[area])} markers")
         print(f"wrote the {area} results rows of {readme}")

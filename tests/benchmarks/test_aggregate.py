@@ -149,3 +149,16 @@ def test_headline_table_states_who_reaches_the_threshold_sooner(agg, tmp_path):
     assert "slow vs fast: not separated (sooner to 0.9: fast)" in row
     # "late" is faster on two seeds, but its third never got there: no "sooner" either way.
     assert row.endswith("slow > late |") and "late)" not in row
+
+
+def test_headline_title_links_to_its_curves(agg, tmp_path):
+    for seed in range(3):
+        for method, value in (("goalgan", 0.9 + 0.01 * seed), ("uniform", 0.2 + 0.01 * seed)):
+            _write(tmp_path, "p", method, seed, [(0, 0.1), (1000, value)])
+            (tmp_path / f"p__PointMaze_UMaze-v3__{method}__s{seed}.json").write_text("{}")
+    groups = agg.load_groups(str(tmp_path), "coverage", finished_only=True)
+    row = dict(title="T", suite="p", env="PointMaze_UMaze-v3", threshold=0.9, methods=["goalgan", "uniform"],
+               command="c")
+    assert agg.headline_table(groups, [row]).splitlines()[2].startswith("| T at 1k (`c`)")
+    linked = agg.headline_table(groups, [dict(row, plot="benchmarks/results/goalgan/p.png")]).splitlines()[2]
+    assert linked.startswith("| [T](benchmarks/results/goalgan/p.png) at 1k (`c`)")
