@@ -214,8 +214,8 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
     entry, options = _entry(job), job.options
     n_envs = int(options.get("n_envs", 1))
     demos, demo_info = gg.make_demos(options["demos"], int(options["n_demos"]), job.seed, job.env)
-    venv = gg.make_env(entry, n_envs, job.seed)
-    evaluator = SuccessEvaluator(gg.make_env(entry, 10, 1_000_000 + job.seed, training=False),
+    venv = gg.make_env(entry, n_envs, job.seed, algo=job.spec.algo)
+    evaluator = SuccessEvaluator(gg.make_env(entry, 10, 1_000_000 + job.seed, training=False, algo=job.spec.algo),
                                  int(options["n_eval"]))
     loop = run_resumable(
         make_model=lambda env: gg.make_model(entry, job.method, env, demos, job.seed, n_envs=n_envs,
@@ -227,7 +227,7 @@ def run_goalgail_job(job: Job, paths: dict[str, str], verbose: int) -> dict[str,
     )
     model, history = loop.model, [(r["env_steps"], r["success_rate"]) for r in loop.rows]
     final = history[-1][1]
-    learner = gg.learner_kwargs(entry, n_envs, job.seed)
+    learner = gg.learner_kwargs(entry, n_envs, job.seed, algo=job.spec.algo)
     summary = dict(
         experiment=options["demos"], suite=job.suite, tag=job.tag, env=job.env, method=job.method, seed=job.seed,
         **gg.METHODS[job.method], env_steps=int(model.num_timesteps), final_success_rate=final,

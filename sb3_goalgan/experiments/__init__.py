@@ -6,6 +6,8 @@ This package sits on top of the algorithms and the goal layer (nothing in ``sb3_
 
 - :mod:`~sb3_goalgan.experiments.config`: a job's hyperparameters, read from a ``zoo_configs/`` YAML entry (the
   single source of hyperparameters) plus the suite's overrides, and the zoo command that trains the same model;
+- :mod:`~sb3_goalgan.experiments.build`: the one builder, entry -> the learner's, envs' and callbacks' kwargs, used
+  by the rl-zoo3 launcher and by the harness alike;
 - :mod:`~sb3_goalgan.experiments.evaluation`: the two evaluators, coverage (Goal GAN) and success rate (goal
   reaching);
 - :mod:`~sb3_goalgan.experiments.loop`: the one resumable training loop;

@@ -1,9 +1,11 @@
 """A job's hyperparameters come from one place: an entry of a ``zoo_configs/`` YAML (rl-zoo3's schema).
 
 A benchmark suite names a config file and, per job, the entry's env id, the method and a few overrides. This module
-turns that into the keyword arguments of the job's learner, wrappers and callbacks -- the same values rl-zoo3 passes
-when it runs the entry -- and into the zoo command that trains the same model (:func:`zoo_command`), recorded in
-each result's JSON. Overrides are explicit and visible in that command (``-params``), so a user who runs the YAML
+reads the entry (:class:`ZooEntry`, the one reader: the launcher reads entries through it too), applies the
+overrides, and gives the zoo command that trains the same model (:func:`zoo_command`), recorded in each result's
+JSON. What the entry builds -- the learner's, the envs' and the callbacks' keyword arguments -- comes from the one
+builder both the launcher and the harness use, :func:`sb3_goalgan.experiments.build.job_parts`.
+Overrides are explicit and visible in that command (``-params``), so a user who runs the YAML
 gets the README's settings, and a suite cannot drift from the YAML unnoticed.
 
 Only the parts of the schema that the configs use are read: learner kwargs (``policy_kwargs`` / ``replay_buffer_kwargs``

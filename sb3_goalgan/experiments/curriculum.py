@@ -17,6 +17,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_goalgan.experiments import build
 from sb3_goalgan.experiments.config import ZooEntry
 from sb3_goalgan.experiments.evaluation import CoverageEvaluator
 from sb3_goalgan.experiments.loop import LoopResult, fixed_chunks, run_resumable
@@ -47,11 +48,16 @@ def make_curriculum_env(
     adapter_kwargs: dict[str, Any] | None = None,
     terminate_on_success: bool = True,
     reward_type: str = "env",
+    wrapper_kwargs: dict[str, Any] | None = None,
+    env_defaults: bool = True,
 ) -> VecEnv:
     """``n_envs`` copies of ``env_id``, each wrapped in :class:`GoalCurriculumWrapper` (inside SB3's Monitor).
 
     :param reward_type: the wrappers' reward (see :class:`GoalCurriculumWrapper`; the ``uniform_l2`` method
         replaces it with its own)
+    :param wrapper_kwargs: the wrapper's other keyword arguments
+    :param env_defaults: put ``env_kwargs`` over :func:`default_env_kwargs` (False: ``env_kwargs`` alone, as a zoo
+        entry's parts give them)
     """
     import gymnasium_robotics  # (registers the maze / Fetch ids)
 
@@ -62,39 +68,48 @@ def make_curriculum_env(
         env_id,
         n_envs=n_envs,
         seed=seed,
-        env_kwargs={**default_env_kwargs(env_id), **(env_kwargs or {})},
+        env_kwargs={**(default_env_kwargs(env_id) if env_defaults else {}), **(env_kwargs or {})},
         wrapper_class=GoalCurriculumWrapper,
         wrapper_kwargs={"adapter_kwargs": adapter_kwargs or {}, "terminate_on_success": terminate_on_success,
-                        "reward_type": reward_type},
+                        "reward_type": reward_type, **(wrapper_kwargs or {})},
     )
 
 
-def make_learner(learner: str, env: VecEnv, seed: int | None, **kwargs: Any) -> BaseAlgorithm:
-    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, or SAC + HER; ``kwargs`` override the
-    defaults (the benchmark suites pass their zoo config's)."""
+def make_learner(learner: str, env: VecEnv, seed: int | None, defaults: bool = True, **kwargs: Any) -> BaseAlgorithm:
+    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, or SAC + HER.
+
+    :param kwargs: constructor kwargs (``policy`` included, default ``MultiInputPolicy``; a ``replay_buffer_class``
+        named as in a zoo YAML is resolved), over the defaults below
+    :param defaults: fill in the defaults below; False for a zoo entry's parts (:func:`run_kwargs_from_entry`),
+        which are complete: the learner then gets exactly what the zoo command's learner gets
+    """
+    kwargs = dict(kwargs)
+    policy = kwargs.pop("policy", "MultiInputPolicy")
+    if "replay_buffer_class" in kwargs:
+        kwargs["replay_buffer_class"] = build.buffer_class(kwargs["replay_buffer_class"])
     if learner == "trpo":
-        from sb3_contrib import TRPO
+        from sb3_contrib import TRPO as cls
 
-        defaults: dict[str, Any] = dict(n_steps=20_000 // env.num_envs, batch_size=1000, gamma=0.99,
-                                        policy_kwargs=dict(net_arch=[64, 64]))
-        return TRPO("MultiInputPolicy", env, seed=seed, **{**defaults, **kwargs})
-    if learner == "ppo":
-        from stable_baselines3 import PPO
+        default: dict[str, Any] = dict(n_steps=20_000 // env.num_envs, batch_size=1000, gamma=0.99,
+                                       policy_kwargs=dict(net_arch=[64, 64]))
+    elif learner == "ppo":
+        from stable_baselines3 import PPO as cls
 
-        defaults = dict(n_steps=2048 // env.num_envs, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]))
-        return PPO("MultiInputPolicy", env, seed=seed, **{**defaults, **kwargs})
-    if learner == "sac_her":
-        from stable_baselines3 import SAC, HerReplayBuffer
+        default = dict(n_steps=2048 // env.num_envs, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]))
+    elif learner == "sac_her":
+        from stable_baselines3 import SAC as cls
+        from stable_baselines3 import HerReplayBuffer
 
-        defaults = dict(
-            replay_buffer_class=HerReplayBuffer,
+        kwargs.setdefault("replay_buffer_class", HerReplayBuffer)  # what makes the learner "SAC + HER"
+        default = dict(
             replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
             learning_starts=max(1000, 2 * env.num_envs * 300),
             batch_size=256,
             policy_kwargs=dict(net_arch=[256, 256]),
         )
-        return SAC("MultiInputPolicy", env, seed=seed, **{**defaults, **kwargs})
-    raise ValueError(f"unknown learner {learner!r}; choose one of {LEARNERS}")
+    else:
+        raise ValueError(f"unknown learner {learner!r}; choose one of {LEARNERS}")
+    return cls(policy, env, seed=seed, **({**default, **kwargs} if defaults else kwargs))
 
 
 #: zoo ``--algo`` -> learner of :func:`make_learner`.
@@ -102,29 +117,49 @@ ZOO_LEARNERS = {"trpo": "trpo", "ppo": "ppo", "sac": "sac_her"}
 
 
 def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
-    """The :func:`run_curriculum` arguments (learner, its kwargs, env / adapter / callback kwargs, reward, coverage
-    rollouts) that train what ``python -m sb3_goalgan.zoo train --algo <algo>`` trains from ``entry``.
+    """The :func:`run_curriculum` arguments (learner, its kwargs, env / wrapper / adapter / callback kwargs, reward,
+    coverage rollouts, env copies) that train what ``python -m sb3_goalgan.zoo train --algo <algo>`` trains from
+    ``entry``: the parts of :func:`~sb3_goalgan.experiments.build.job_parts`, the builder the launcher uses.
 
     :param entry: a zoo config entry with a ``GoalCurriculumWrapper`` and a ``GoalGANCallback``
     :param algo: the zoo ``--algo`` (``trpo``, ``ppo``, or ``sac`` with the entry's ``HerReplayBuffer``)
     """
     if algo not in ZOO_LEARNERS:
         raise ValueError(f"curriculum jobs run on {sorted(ZOO_LEARNERS)}, not {algo!r}")
-    learner_kwargs = entry.learner_kwargs()
-    if algo == "sac" and learner_kwargs.pop("replay_buffer_class", "HerReplayBuffer") != "HerReplayBuffer":
-        raise ValueError(f"{entry.conf}: the sac learner of a curriculum job takes HerReplayBuffer")
-    wrapper = entry.wrapper_kwargs()
-    callback_kwargs = entry.curriculum_kwargs()
+    parts = build.job_parts(entry, algo)
+    where = f"{entry.conf}, entry {entry.env_id!r}"
+    learner_kwargs = parts.constructor_kwargs()
+    # The learner's identity, fixed by make_learner: a "MultiInputPolicy" and, for sac, SAC + HER.
+    policy = learner_kwargs.pop("policy", "MultiInputPolicy")
+    if policy != "MultiInputPolicy":
+        raise ValueError(f"{where}: a curriculum job's learner takes policy MultiInputPolicy, not {policy!r}")
+    from stable_baselines3 import HerReplayBuffer
+
+    buffer = learner_kwargs.pop("replay_buffer_class", HerReplayBuffer if algo == "sac" else None)
+    if buffer is not (HerReplayBuffer if algo == "sac" else None):
+        raise ValueError(f"{where}: the {algo} learner of a curriculum job takes "
+                         f"{'HerReplayBuffer' if algo == 'sac' else 'no replay_buffer_class'}, not {buffer!r}")
+    wrapper = parts.wrapper_kwargs(build.CURRICULUM_WRAPPER)
+    callback_kwargs = parts.callback_kwargs(build.CURRICULUM_CALLBACK)
+    if wrapper is None or callback_kwargs is None:
+        raise KeyError(f"{where} has no {build.CURRICULUM_WRAPPER} env wrapper and {build.CURRICULUM_CALLBACK} "
+                       "callback")
+    coverage = parts.callback_kwargs(build.COVERAGE_CALLBACK) or {}
+    adapter_kwargs = wrapper.pop("adapter_kwargs", None) or None
+    for name, kwargs in ((build.CURRICULUM_CALLBACK, callback_kwargs), (build.COVERAGE_CALLBACK, coverage)):
+        if (kwargs.get("adapter_kwargs") or None) != adapter_kwargs and (kwargs or name == build.CURRICULUM_CALLBACK):
+            raise ValueError(f"{where}: the {name}'s adapter_kwargs differ from the {build.CURRICULUM_WRAPPER}'s "
+                             "(one goal adapter for the envs, the curriculum and the coverage)")
+    callback_kwargs = {k: v for k, v in callback_kwargs.items() if k not in ("adapter_kwargs", "plot_dir")}
     method = callback_kwargs.pop("method", "goalgan")
     name = sampler_class(method).name
     if method != name:  # a spec with the method's own settings: run_curriculum builds it (switch_method)
         callback_kwargs["method"] = method
     return dict(
-        method=name, learner=ZOO_LEARNERS[algo], learner_kwargs=learner_kwargs,
-        callback_kwargs=callback_kwargs, env_kwargs=entry.env_kwargs(),
-        adapter_kwargs=wrapper.get("adapter_kwargs") or None, reward_type=wrapper.get("reward_type", "env"),
-        n_eval_rollouts=int(entry.coverage_kwargs().get("n_rollouts", 1)),
-        n_envs=int(entry.hyperparams.get("n_envs", 1)),
+        method=name, learner=ZOO_LEARNERS[algo], learner_kwargs=learner_kwargs, learner_defaults=False,
+        callback_kwargs=callback_kwargs, env_kwargs=parts.env_kwargs, adapter_kwargs=adapter_kwargs,
+        reward_type=wrapper.pop("reward_type", "env"), wrapper_kwargs=wrapper,
+        n_eval_rollouts=int(coverage.get("n_rollouts", 1)), n_envs=parts.n_envs,
     )
 
 
@@ -187,6 +222,8 @@ def run_curriculum(
     env_kwargs: dict[str, Any] | None = None,
     adapter_kwargs: dict[str, Any] | None = None,
     reward_type: str = "env",
+    wrapper_kwargs: dict[str, Any] | None = None,
+    learner_defaults: bool = True,
     csv_path: str | None = None,
     checkpoint_dir: str | None = None,
     keep_checkpoint: bool = False,
@@ -197,6 +234,9 @@ def run_curriculum(
 
     :param reward_type: the training envs' reward, ``"env"`` or ``"negative_sparse"`` (-1 / 0, for SAC + HER with
         termination on success: see :class:`GoalCurriculumWrapper`)
+    :param wrapper_kwargs: the training envs' other :class:`GoalCurriculumWrapper` kwargs
+    :param learner_defaults: fill in :func:`make_learner`'s defaults of the learner and :func:`default_env_kwargs`;
+        False for the complete parts of a zoo entry (:func:`run_kwargs_from_entry`)
     :param csv_path: this CSV (``method,env,seed,env_steps,coverage``) is rewritten with every row so far after
         each evaluation
     :param checkpoint_dir: if set, the run is saved there after each evaluation and a call with the same
@@ -207,10 +247,12 @@ def run_curriculum(
     :param on_eval: optional ``f(run, model, callback)`` called after each evaluation (pictures, logging)
     """
     th.manual_seed(seed)
-    env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs, reward_type=reward_type)
+    env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs, reward_type=reward_type,
+                              wrapper_kwargs=wrapper_kwargs, env_defaults=learner_defaults)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
-    eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs).envs[0].env
-    model = make_learner(learner, env, seed, **(learner_kwargs or {}))
+    eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs,
+                                   env_defaults=learner_defaults).envs[0].env
+    model = make_learner(learner, env, seed, defaults=learner_defaults, **(learner_kwargs or {}))
     callback_kwargs = dict(callback_kwargs or {})
     # ``callback_kwargs["method"]`` may be a method spec with settings (of this method or another: those this one
     # takes carry over).

@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.demos.experts import HALF_SUCCESS_PERTURBATION
 from sb3_goalgan.demos.record import record_demonstrations
+from sb3_goalgan.experiments import build
 from sb3_goalgan.experiments.config import ZooEntry
 from sb3_goalgan.goalgail import ALGOS, GoalGAILMixin
 
@@ -45,8 +45,8 @@ DEMO_KINDS = ("expert", "noisy")
 GOALGAIL_LOGGED = ("demo_batch_size", "demo_relabel_prob", "n_disc_updates", "disc_train_freq", "gail_reward_kind",
                    "gail_reward_scale", "gail_reward_combine", "gail_weight", "gail_weight_schedule",
                    "gail_weight_decay", "anneal_every", "bc_weight", "bc_q_filter", "disc_grad_penalty")
-#: Entry keys that are GoalGAIL's or the buffer's, not the learner's.
-_NOT_LEARNER = ("mode", "replay_buffer_class", "replay_buffer_kwargs", "demo_batch_size", "gail_weight",
+#: Entry keys that are GoalGAIL's, the buffer's or the policy's, not the learner's (as a job's JSON records them).
+_NOT_LEARNER = ("policy", "mode", "replay_buffer_class", "replay_buffer_kwargs", "demo_batch_size", "gail_weight",
              "gail_weight_decay", "anneal_every")
 
 
@@ -82,16 +82,18 @@ def make_demos(kind: str, n_episodes: int, seed: int, env_id: str,
     return demos, info
 
 
-def make_env(entry: ZooEntry, n_envs: int, seed: int, normalize: bool = True, training: bool = True) -> VecEnv:
-    """``n_envs`` copies of the entry's env, in ``VecNormalize`` with the entry's ``normalize`` kwargs if it has
-    them (and ``normalize``); an eval env (``training=False``) keeps its statistics fixed, copied from the
-    training env at each evaluation."""
+def make_env(entry: ZooEntry, n_envs: int, seed: int, normalize: bool = True, training: bool = True,
+             algo: str = "goalgail") -> VecEnv:
+    """``n_envs`` copies of the entry's env (its parts' ``env_kwargs``, :func:`~sb3_goalgan.experiments.build.
+    job_parts`), in ``VecNormalize`` with the parts' ``normalize`` kwargs if they have them (and ``normalize``); an
+    eval env (``training=False``) keeps its statistics fixed, copied from the training env at each evaluation."""
     import gymnasium as gym
     import gymnasium_robotics
 
     gym.register_envs(gymnasium_robotics)
-    venv = make_vec_env(entry.env_id, n_envs=n_envs, seed=seed, env_kwargs=entry.env_kwargs())
-    norm = entry.normalize_kwargs()
+    parts = build.job_parts(entry, algo, n_envs)
+    venv = make_vec_env(entry.env_id, n_envs=n_envs, seed=seed, env_kwargs=parts.env_kwargs)
+    norm = parts.normalize_kwargs
     if normalize and norm is not None:
         if not training:
             norm = {k: v for k, v in norm.items() if k != "gamma"}
@@ -99,19 +101,19 @@ def make_env(entry: ZooEntry, n_envs: int, seed: int, normalize: bool = True, tr
     return venv
 
 
-def learner_kwargs(entry: ZooEntry, n_envs: int, seed: int) -> dict[str, Any]:
-    """The entry's learner kwargs, ``train_freq`` divided by ``n_envs`` (a "step" of SB3's ``train_freq`` is one step
-    of each env, so the gradient steps per env step stay the entry's), ``seed``, CPU (the action noise needs the
-    env: :func:`make_model`)."""
-    kwargs = {k: v for k, v in entry.learner_kwargs().items() if k not in _NOT_LEARNER}
-    if "train_freq" in kwargs:
-        freq = kwargs["train_freq"]
-        freq, unit = (freq, "step") if isinstance(freq, int) else tuple(freq)
-        if unit == "step":
-            if freq % n_envs:
-                raise ValueError(f"n_envs={n_envs} must divide the entry's train_freq {freq}")
-            kwargs["train_freq"] = (freq // n_envs, "step")
-    return dict(kwargs, seed=seed, device="cpu")
+def method_parts(entry: ZooEntry, method: str, n_envs: int = 1, algo: str = "goalgail") -> build.JobParts:
+    """The builder's parts of ``method`` on ``entry``: the method's GoalGAIL arguments (:data:`METHODS`) over the
+    entry's, as the zoo command's ``-params`` put them (:func:`~sb3_goalgan.experiments.config.zoo_command`)."""
+    learner_class(method, algo)  # a known method, on its algo
+    return build.job_parts(entry.override(learner=METHODS[method]), algo, n_envs)
+
+
+def learner_kwargs(entry: ZooEntry, n_envs: int, seed: int, algo: str = "goalgail") -> dict[str, Any]:
+    """The entry's learner kwargs as the builder gives them (``train_freq`` per step of ``n_envs`` copies: the
+    gradient steps per env step stay the entry's), GoalGAIL's and the buffer's left out, ``seed``, CPU (the action
+    noise needs the env: :func:`make_model`)."""
+    kwargs = build.job_parts(entry, algo, n_envs).learner_kwargs
+    return dict({k: v for k, v in kwargs.items() if k not in _NOT_LEARNER}, seed=seed, device="cpu")
 
 
 def learner_class(method: str, algo: str = "goalgail") -> type[GoalGAILMixin]:
@@ -129,24 +131,20 @@ def learner_class(method: str, algo: str = "goalgail") -> type[GoalGAILMixin]:
 
 def make_model(entry: ZooEntry, method: str, venv: VecEnv, demos: Demonstrations | None, seed: int,
                n_envs: int = 1, algo_kwargs: dict[str, Any] | None = None, algo: str = "goalgail") -> GoalGAILMixin:
-    """The goalGAIL learner of ``method`` (on the zoo algo ``algo``'s learner) on ``venv`` with the entry's
-    settings (``algo_kwargs`` override them)."""
+    """The goalGAIL learner of ``method`` (on the zoo algo ``algo``'s learner) on ``venv``, built from the parts the
+    zoo command's launcher builds it from (:func:`method_parts`; ``algo_kwargs`` override them).
+
+    The job's own demonstrations replace the entry's ``.npz`` path, for the modes that use demonstrations (decided by
+    the method's mode: ``her`` and ``tqc_her`` get none).
+    """
     cls = learner_class(method, algo)
-    kwargs = learner_kwargs(entry, n_envs, seed)
-    std = entry.action_noise_std()
-    if std is not None:
-        n_actions = int(np.prod(venv.action_space.shape))
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
+    parts = method_parts(entry, method, n_envs, algo)
+    kwargs = parts.constructor_kwargs()
+    policy = kwargs.pop("policy", "MultiInputPolicy")
+    buffer_kwargs = {k: v for k, v in dict(kwargs.pop("replay_buffer_kwargs", None) or {}).items()
+                     if k != "demonstrations"}
+    kwargs.pop("demonstrations", None)
+    kwargs.update(action_noise=parts.action_noise(venv.action_space), seed=seed, device="cpu")
     kwargs.update(algo_kwargs or {})
-    hp = entry.learner_kwargs()
-    method_kwargs = dict(METHODS[method])
-    buffer_kwargs = {k: v for k, v in dict(hp.get("replay_buffer_kwargs") or {}).items() if k != "demonstrations"}
-    if method_kwargs["mode"] == "gail":  # no agent HER relabelling: the buffer's own defaults
-        buffer_kwargs = {k: v for k, v in buffer_kwargs.items()
-                         if k not in ("n_sampled_goal", "goal_selection_strategy")}
-    # The entry's goalGAIL settings, then the method's (an ablation replaces one of them).
-    goalgail = {k: hp[k] for k in ("demo_batch_size", "gail_weight", "gail_weight_decay", "anneal_every") if k in hp}
-    goalgail.update(method_kwargs)
-    return cls(entry.hyperparams.get("policy", "MultiInputPolicy"), venv,
-                    demonstrations=None if method == "her" else demos, replay_buffer_kwargs=buffer_kwargs,
-                    **{**goalgail, **kwargs})
+    return cls(policy, venv, demonstrations=demos if parts.uses_demonstrations else None,
+               replay_buffer_kwargs=buffer_kwargs, **kwargs)

@@ -5,7 +5,10 @@ it, see :mod:`sb3_goalgan.zoo.patches`). On top of rl-zoo3's behaviour it
 
 - records the run for the YAML's callbacks (:mod:`sb3_goalgan.zoo.context`) and writes ``$SB3_GOALGAN_RUN_INFO``;
 - checks every kwargs dict of the YAML entry before anything is built (:mod:`sb3_goalgan.zoo.checks`);
-- resolves ``replay_buffer_class: DemoHerReplayBuffer`` (or a dotted class path) itself;
+- turns the entry's hyperparameters into the learner's, the envs' and the callbacks' kwargs and the action noise
+  through the builder the benchmark harness uses (:func:`sb3_goalgan.experiments.build.job_parts`: the zoo command a
+  benchmark JSON records builds the job's model), ``replay_buffer_class: DemoHerReplayBuffer`` or a dotted class
+  path included;
 - records missing goalGAIL demonstrations (``--demo-episodes``);
 - gives the eval env the YAML's ``env_kwargs`` (rl-zoo3 2.9.2 only does so with ``--env-kwargs`` on the command line);
 - saves the Goal GAN curriculum beside every model it saves (:class:`~sb3_goalgan.zoo.callbacks.CurriculumSaveCallback`)
@@ -16,7 +19,6 @@ Imports ``rl_zoo3`` (which patches Gymnasium's ``TimeLimit``): used by the launc
 
 from __future__ import annotations
 
-import importlib
 import os
 from typing import Any
 
@@ -24,11 +26,10 @@ from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
 from sb3_goalgan.common.io import atomic_write_json
+from sb3_goalgan.experiments import build
+from sb3_goalgan.experiments.config import ZooEntry
 from sb3_goalgan.zoo import checks, context
 from sb3_goalgan.zoo.launcher import DEFAULT_DEMO_EPISODES, PROJECT_ALGOS, RUN_INFO_ENV
-
-#: Replay buffer classes a YAML may name without a module (rl-zoo3 ``eval``s the string in its own namespace).
-BUFFER_NAMES = ("DemoHerReplayBuffer",)
 
 
 def curriculum() -> Any:
@@ -68,6 +69,9 @@ class GoalExperimentManager(ExperimentManager):
     def __init__(self, *args: Any, demo_episodes: int = DEFAULT_DEMO_EPISODES, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.demo_episodes = demo_episodes
+        #: What the run is built from (the builder's parts of the entry and ``-params``), set by
+        #: ``_preprocess_hyperparams``.
+        self.parts: build.JobParts | None = None
 
     # -- set-up -----------------------------------------------------------------------------------------------------
     def setup_experiment(self) -> Any:
@@ -88,10 +92,13 @@ class GoalExperimentManager(ExperimentManager):
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         source = checks.Source(self.config, self.env_name.gym_id, set(self.custom_hyperparams or {}))
         checks.check_yaml_classes(hyperparams, source)  # callbacks and wrappers: rl-zoo3 builds them in super()
+        try:
+            self.parts = build.job_parts(ZooEntry(self.config, self.env_name.gym_id, hyperparams), self.algo)
+        except ValueError as exc:
+            raise checks.YamlKeyError(str(exc)) from exc
+        # rl-zoo3 builds the envs, wrappers, callbacks and the model from the builder's values.
+        hyperparams = self.parts.zoo_hyperparams(hyperparams)
         self._prepare_demonstrations(hyperparams)
-        buffer_class = hyperparams.get("replay_buffer_class")
-        if isinstance(buffer_class, str):
-            hyperparams["replay_buffer_class"] = _buffer_class(buffer_class)
         try:
             result = super()._preprocess_hyperparams(hyperparams)  # builds the YAML's callbacks
         except (TypeError, ValueError) as exc:
@@ -107,11 +114,15 @@ class GoalExperimentManager(ExperimentManager):
 
     def _preprocess_action_noise(self, hyperparams: dict[str, Any], saved_hyperparams: dict[str, Any],
                                  env: Any) -> dict[str, Any]:
-        if "noise_type" in hyperparams and hyperparams["noise_type"] is None:
-            # An Optuna trial that chose no noise (--trial-id): no action noise, whatever the YAML says.
+        if self.parts is not None and "noise_type" in hyperparams:
+            # The builder's noise (an Optuna trial that chose none, --trial-id, has noise_type None: no action noise,
+            # whatever the YAML says).
             hyperparams.pop("noise_type")
             hyperparams.pop("noise_std", None)
             hyperparams.pop("action_noise", None)
+            noise = self.parts.action_noise(env.action_space)
+            if noise is not None:
+                hyperparams["action_noise"] = noise
         return super()._preprocess_action_noise(hyperparams, saved_hyperparams, env)
 
     def create_callbacks(self) -> None:
@@ -186,19 +197,6 @@ class GoalExperimentManager(ExperimentManager):
         demos = record_demonstrations(env_id, self.demo_episodes, seed=0, **env_kwargs)
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         demos.save(path)
-
-
-def _buffer_class(name: str) -> Any:
-    """The class a YAML's ``replay_buffer_class`` string names: one of :data:`BUFFER_NAMES`, a dotted path, or
-    what rl-zoo3's own namespace knows (``HerReplayBuffer``)."""
-    if name in BUFFER_NAMES:
-        from sb3_goalgan import goalgail
-
-        return getattr(goalgail, name)
-    if "." in name and name.replace(".", "").replace("_", "").isalnum():
-        module, _, attr = name.rpartition(".")
-        return getattr(importlib.import_module(module), attr)
-    return name  # rl-zoo3 evaluates it
 
 
 def _write_run_info(manager: Any) -> None:

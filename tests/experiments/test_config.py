@@ -163,9 +163,37 @@ def test_zoo_command_builds_the_jobs_learner_and_curriculum(suite, env, method, 
         model.env.close()
 
 
+@pytest.fixture
+def builder_calls(monkeypatch):
+    """Every call of the one builder (:func:`sb3_goalgan.experiments.build.job_parts`): ``(algo, parts)``."""
+    from sb3_goalgan.experiments import build
+
+    calls = []
+    job_parts = build.job_parts
+
+    def spy(entry, algo, n_envs=None):
+        parts = job_parts(entry, algo, n_envs)
+        calls.append((algo, parts))
+        return parts
+
+    monkeypatch.setattr(build, "job_parts", spy)
+    return calls
+
+
+def _same_parts(zoo, ours) -> None:
+    """The launcher's parts (from the recorded zoo command) and the harness's: the same kwargs of everything."""
+    for key in ("algo", "n_envs", "learner_kwargs", "env_kwargs", "monitor_kwargs", "normalize_kwargs", "noise",
+                "env_wrappers", "callbacks"):
+        assert getattr(zoo, key) == getattr(ours, key), key
+
+
+@pytest.mark.filterwarnings("error:mode='her' uses no demonstrations")  # the harness gives tqc_her none either
 @pytest.mark.parametrize(("suite", "method"), [("expert", "goalgail"), ("expert", "goalgail_nodisc"),
-                                               ("expert_tqc", "goalgail_tqc")])
-def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, monkeypatch):
+                                               ("expert", "gail"), ("expert_tqc", "goalgail_tqc"),
+                                               ("expert_tqc", "tqc_her")])
+def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, monkeypatch, builder_calls):
+    """Both sides build through the one builder, with the same parts (``gail``: the entry's agent-HER buffer keys
+    left out on both sides; ``tqc_her``: no demonstrations), the same settings and the same first actions."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_goalgan.demos.record import record_demonstrations
@@ -185,9 +213,13 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, m
                                     hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]),
                                     seed=0, verbose=0, demo_episodes=1)
     zoo_model, _ = manager.setup_experiment()
+    assert [algo for algo, _ in builder_calls] == [algo] and manager.parts is builder_calls[0][1]
     venv = gg.make_env(entry, 1, seed=0)
     ours = gg.make_model(entry, method, venv, record_demonstrations(job.env, 1, seed=0), seed=0, algo=algo)
     try:
+        _same_parts(manager.parts, builder_calls[-1][1])  # make_model's call (make_env's has no method)
+        assert (zoo_model.demonstrations is None) is (ours.demonstrations is None) is (gg.METHODS[method]["mode"]
+                                                                                        == "her")
         assert type(zoo_model) is type(ours) is gg.ALGOS[algo]
         for model in (zoo_model, ours):
             assert isinstance(model.get_env(), VecNormalize) and model.get_env().clip_obs == 5.0
@@ -206,7 +238,8 @@ def test_zoo_command_builds_the_goalgail_jobs_learner(suite, method, tmp_path, m
             assert zoo_model.action_noise is ours.action_noise is None
             assert zoo_model.gamma == 0.95
             assert zoo_model.policy_kwargs["n_critics"] == ours.policy_kwargs["n_critics"] == 2
-        assert zoo_model.replay_buffer.n_sampled_goal == ours.replay_buffer.n_sampled_goal == 4
+        her = 0 if gg.METHODS[method]["mode"] == "gail" else 4
+        assert zoo_model.replay_buffer.n_sampled_goal == ours.replay_buffer.n_sampled_goal == her
         _assert_same_parameters_and_first_actions(zoo_model, ours)
     finally:
         zoo_model.env.close()
@@ -231,9 +264,11 @@ def _assert_same_parameters_and_first_actions(zoo_model, ours) -> None:
 
 @pytest.mark.parametrize(("suite", "env", "method"), [("pointmass", "sb3_goalgan/PointMass4D-v0", "goalgan"),
                                                       ("umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan")])
-def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, method, tmp_path, monkeypatch):
+def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, method, tmp_path, monkeypatch,
+                                                                   builder_calls):
     """One entry, one seed: the model ``python -m sb3_goalgan.zoo train`` builds from a job's recorded command and
-    the one the benchmark harness trains have the same parameters and the same first actions."""
+    the one the benchmark harness trains come from the same builder's parts, and have the same parameters and the
+    same first actions."""
     from stable_baselines3.common.utils import set_random_seed
 
     from sb3_goalgan.experiments.curriculum import make_curriculum_env, make_learner
@@ -246,6 +281,7 @@ def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, m
     if algo == "sac":
         entry = entry.override(learner={"buffer_size": 1000})  # memory only
     kwargs = run_kwargs_from_entry(entry, algo)
+    assert len(builder_calls) == 1 and not kwargs["learner_defaults"]  # the parts are complete: no defaults added
     args, params = _params(zoo_command(algo, entry, 0, job.budget))
     launcher.register()
     monkeypatch.chdir(tmp_path)
@@ -254,9 +290,12 @@ def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, m
                                     hyperparams=params, config=os.path.join(ROOT, args[args.index("-conf") + 1]),
                                     seed=0, verbose=0)
     zoo_model, _ = manager.setup_experiment()
-    venv = make_curriculum_env(env, kwargs.get("n_envs", 1), 0, kwargs["env_kwargs"], kwargs["adapter_kwargs"],
-                               reward_type=kwargs["reward_type"])
-    ours = make_learner(kwargs["learner"], venv, 0, **kwargs["learner_kwargs"])
+    assert len(builder_calls) == 2 and manager.parts is builder_calls[1][1]
+    _same_parts(manager.parts, builder_calls[0][1])
+    venv = make_curriculum_env(env, kwargs["n_envs"], 0, kwargs["env_kwargs"], kwargs["adapter_kwargs"],
+                               reward_type=kwargs["reward_type"], wrapper_kwargs=kwargs["wrapper_kwargs"],
+                               env_defaults=False)
+    ours = make_learner(kwargs["learner"], venv, 0, defaults=False, **kwargs["learner_kwargs"])
     try:
         assert type(zoo_model) is type(ours)
         _assert_same_parameters_and_first_actions(zoo_model, ours)
