@@ -78,7 +78,6 @@ from sb3_goalgan.goals.base import check_goal_observation_space
 SelfGoalGAIL = TypeVar("SelfGoalGAIL", bound="GoalGAILMixin")
 
 
-
 class ModeParts(NamedTuple):
     """What a ``mode`` turns on (the table of :mod:`sb3_goalgan.goalgail.goalgail`); every mode-dependent branch
     of the mixin reads one of these."""
@@ -100,6 +99,7 @@ MODES: dict[str, ModeParts] = {
     "her": ModeParts(agent_her=True, demos=False, discriminator=False, bc=False),
     "her_bc": ModeParts(agent_her=True, demos=True, discriminator=False, bc=True),
 }
+_DISCRIMINATOR_MODES = tuple(mode for mode, parts in MODES.items() if parts.discriminator)
 REWARD_COMBINES = ("mix", "add")
 WEIGHT_SCHEDULES = ("constant", "exponential", "linear")
 # Buffer arguments GoalGAIL sets itself; passing them in replay_buffer_kwargs too would be ambiguous.
@@ -729,7 +729,7 @@ class GoalGAILMixin(OffPolicyAlgorithm):
             warnings.warn(f"{name}: the saved discriminator is ignored (mode={model.mode!r} has none)", stacklevel=2)
         elif disc_state:
             model._set_discriminator_state(disc_state, source=name)
-        elif "discriminator.pth" not in members and data is not None and MODES[data["mode"]].discriminator:
+        elif data is not None and "discriminator.pth" not in members and data["mode"] in _DISCRIMINATOR_MODES:
             # (earlier layout: discriminator.pth, loaded by set_parameters; a model saved in mode "her" and loaded
             # with a discriminator mode starts with a fresh discriminator)
             raise ValueError(
