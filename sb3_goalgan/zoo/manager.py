@@ -94,8 +94,9 @@ class GoalExperimentManager(ExperimentManager):
         checks.check_yaml_classes(hyperparams, source)  # callbacks and wrappers: rl-zoo3 builds them in super()
         try:
             self.parts = build.job_parts(ZooEntry(self.config, self.env_name.gym_id, hyperparams), self.algo)
-        except ValueError as exc:
-            raise checks.YamlKeyError(str(exc)) from exc
+        except ValueError as exc:  # names the file and entry; say which keys came from the command line
+            given = f" (-params set {', '.join(sorted(source.overridden))})" if source.overridden else ""
+            raise checks.YamlKeyError(f"{exc}{given}") from exc
         # rl-zoo3 builds the envs, wrappers, callbacks and the model from the builder's values.
         hyperparams = self.parts.zoo_hyperparams(hyperparams)
         self._prepare_demonstrations(hyperparams)

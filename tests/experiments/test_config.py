@@ -302,3 +302,21 @@ def test_zoo_command_and_harness_build_the_same_curriculum_learner(suite, env, m
     finally:
         zoo_model.env.close()
         venv.close()
+
+
+def test_launcher_reports_what_the_builder_refuses(tmp_path, monkeypatch):
+    """A value the builder refuses (an unknown noise type from -params) stops the launcher with the file, the entry
+    and the keys the command line set, before anything is built."""
+    from sb3_goalgan.zoo import launcher
+    from sb3_goalgan.zoo.checks import YamlKeyError
+    from sb3_goalgan.zoo.manager import GoalExperimentManager
+
+    launcher.register()
+    monkeypatch.chdir(tmp_path)
+    manager = GoalExperimentManager(argparse.Namespace(), "goalgail", "FetchReach-v4", str(tmp_path / "logs"),
+                                    eval_freq=-1, hyperparams={"noise_type": "pink"},
+                                    config=os.path.join(ROOT, "zoo_configs", "goalgail.yml"), seed=0, verbose=0)
+    with pytest.raises(YamlKeyError, match=r"goalgail.yml, entry 'FetchReach-v4': noise_type 'pink' is not one of "
+                                           r"\['normal', 'ornstein-uhlenbeck'\] \(-params set noise_type\)"):
+        manager.setup_experiment()
+    assert not os.path.exists(tmp_path / "logs")
