@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from sb3_goalgan.experiments.config import _NOT_LEARNER, ZooEntry, _find, _items, _literal
+from sb3_goalgan.goalgail.goalgail import MODES as GOALGAIL_MODES
 
 #: Learner kwargs whose YAML value may be an rl-zoo3 ``"dict(...)"`` / class-name string.
 EVALUATED_KEYS = ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs")
@@ -37,12 +38,12 @@ BUFFER_CLASSES = {"HerReplayBuffer": "stable_baselines3:HerReplayBuffer",
                   "DemoHerReplayBuffer": "sb3_goalgan.goalgail:DemoHerReplayBuffer"}
 #: Action noise types (rl-zoo3's ``noise_type`` names) -> ``stable_baselines3.common.noise`` class.
 NOISE_TYPES = {"normal": "NormalActionNoise", "ornstein-uhlenbeck": "OrnsteinUhlenbeckActionNoise"}
-#: goalGAIL modes without demonstrations (``"her"`` is DDPG / TD3 / SAC / TQC + HER): the YAML's shared
-#: ``demonstrations`` are left out.
-MODES_WITHOUT_DEMOS = ("her",)
+#: goalGAIL modes without demonstrations (``"her"`` is DDPG / TD3 / SAC / TQC + HER), from goalGAIL's mode table:
+#: the YAML's shared ``demonstrations`` are left out.
+MODES_WITHOUT_DEMOS = tuple(mode for mode, parts in GOALGAIL_MODES.items() if not parts.demos)
 #: goalGAIL modes without agent HER relabelling (their buffer takes no ``n_sampled_goal`` /
 #: ``goal_selection_strategy``: the YAML's shared ones are left out).
-MODES_WITHOUT_AGENT_HER = ("gail",)
+MODES_WITHOUT_AGENT_HER = tuple(mode for mode, parts in GOALGAIL_MODES.items() if not parts.agent_her)
 _AGENT_HER_KEYS = ("n_sampled_goal", "goal_selection_strategy")
 CURRICULUM_WRAPPER = "GoalCurriculumWrapper"
 CURRICULUM_CALLBACK = "GoalGANCallback"
