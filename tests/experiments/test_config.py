@@ -49,7 +49,7 @@ def test_missing_entry_and_file_are_named():
 
 
 def test_yaml_holds_the_benchmark_settings():
-    """The settings the results were measured with are the YAML's own, not the suite's (issue #17's drift)."""
+    """The settings the results were measured with are the YAML's own, not the suite's."""
     point = ZooEntry.load("goalgan_trpo.yml", "sb3_goalgan/PointMass2D-v0").curriculum_kwargs()
     maze = ZooEntry.load("goalgan_trpo.yml", "PointMaze_UMaze-v3").curriculum_kwargs()
     from sb3_goalgan.goalgan.presets import PRESETS
