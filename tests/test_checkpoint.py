@@ -250,18 +250,7 @@ class _WritesMarker:
         return open, (self.marker, "w")
 
 
-def _relist(snapshot: str, name: str) -> None:
-    """Edit the manifest so that it vouches for ``name`` as it is now (what a forger would do)."""
-    from sb3_goalgan.checkpoint import _digest
-
-    manifest_path = os.path.join(snapshot, "manifest.json")
-    manifest = json.load(open(manifest_path))
-    size, sha = _digest(os.path.join(snapshot, name))
-    manifest["files"][name] = {"size": size, "sha256": sha}
-    atomic_write_text(manifest_path, json.dumps(manifest))
-
-
-def test_parts_load_without_running_code_and_only_listed_files_are_read(tmp_path):
+def test_parts_load_without_running_code_and_only_listed_files_are_read(tmp_path, relist):
     import pickle
 
     import torch as th
@@ -292,7 +281,7 @@ def test_parts_load_without_running_code_and_only_listed_files_are_read(tmp_path
     before = {n: open(os.path.join(first, n), "rb").read() for n in os.listdir(first)}
     with open(os.path.join(second, "rng.pt"), "wb") as f:
         th.save({"torch": _WritesMarker(str(marker))}, f)
-    _relist(second, "rng.pt")
+    relist(second, "rng.pt")
     with pytest.warns(UserWarning, match=r"rng.pt: not loadable with torch.load\(weights_only=True\)"):
         _, _, meta = TrainingCheckpoint(ckpt.folder).load(SAC, make_curriculum_env(PM2, seed=0))
     assert meta["step"] == 100 and not marker.exists()

@@ -24,7 +24,7 @@ import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
 
 import sb3_goalgan.envs  # noqa: F401
-from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint, _digest
+from sb3_goalgan.checkpoint import CheckpointError, TrainingCheckpoint
 from sb3_goalgan.common.io import DamagedFileError, atomic_write_text, read_json
 from sb3_goalgan.common.results import DamagedResultsError, read_rows, write_rows
 from sb3_goalgan.demos import DemonstrationError, Demonstrations
@@ -83,15 +83,6 @@ def _fresh(checkpoint_folder: str, tmp_path) -> tuple[str, str, str]:
     return folder, older, newer
 
 
-def _relist(snapshot: str, name: str) -> None:
-    """Edit the manifest so that it vouches for ``name`` as it is now (what a forger would do)."""
-    manifest_path = os.path.join(snapshot, "manifest.json")
-    manifest = json.load(open(manifest_path))
-    size, sha = _digest(os.path.join(snapshot, name))
-    manifest["files"][name] = {"size": size, "sha256": sha}
-    atomic_write_text(manifest_path, json.dumps(manifest))
-
-
 def _load_falls_back(folder: str, older: str, newer: str) -> None:
     """The newer snapshot is refused with a message naming it; the older one loads and stays byte-identical."""
     kept = _snapshot_bytes(older)
@@ -116,7 +107,7 @@ def test_damaged_checkpoint_parts_are_refused(checkpoint_folder, tmp_path, part)
 
 
 @pytest.mark.parametrize("part", ["rng.pt", "replay_buffer.pkl"])
-def test_forged_checkpoint_parts_are_refused_by_their_loader(checkpoint_folder, tmp_path, part):
+def test_forged_checkpoint_parts_are_refused_by_their_loader(checkpoint_folder, tmp_path, part, relist):
     """Damage that a forger vouches for in the manifest: the part's own loader refuses it, naming the snapshot
     (``model.zip`` is SB3's pickle by design: not to be taken from others, README)."""
     pristine = open(os.path.join(checkpoint_folder, os.listdir(checkpoint_folder)[-1], part), "rb").read()
@@ -124,7 +115,7 @@ def test_forged_checkpoint_parts_are_refused_by_their_loader(checkpoint_folder, 
         folder, older, newer = _fresh(checkpoint_folder, tmp_path / f"{label}-{i}")
         with open(os.path.join(newer, part), "wb") as f:
             f.write(data)
-        _relist(newer, part)
+        relist(newer, part)
         _load_falls_back(folder, older, newer)
 
 
@@ -154,7 +145,7 @@ def test_edited_manifests_are_refused(checkpoint_folder, tmp_path, edit):
     _load_falls_back(folder, older, newer)
 
 
-def test_checkpoint_payloads_run_no_code(checkpoint_folder, tmp_path):
+def test_checkpoint_payloads_run_no_code(checkpoint_folder, tmp_path, relist):
     marker = tmp_path / "marker"
     folder, older, newer = _fresh(checkpoint_folder, tmp_path)
     # rng.pt as a plain pickle and as a torch file holding the payload, each with a forged manifest.
@@ -162,7 +153,7 @@ def test_checkpoint_payloads_run_no_code(checkpoint_folder, tmp_path):
                    lambda f: th.save({"torch": _WritesMarker(str(marker)), "numpy": {}, "python": ()}, f)):
         with open(os.path.join(newer, "rng.pt"), "wb") as f:
             writer(f)
-        _relist(newer, "rng.pt")
+        relist(newer, "rng.pt")
         _load_falls_back(folder, older, newer)
         assert not marker.exists()
         folder, older, newer = _fresh(checkpoint_folder, tmp_path / f"again{len(os.listdir(tmp_path))}")
@@ -229,7 +220,7 @@ def test_demonstration_archives_are_refused_without_running_code(tmp_path):
 
 
 # -- Minari in -------------------------------------------------------------------------------------------------------
-def test_damaged_minari_datasets_are_refused(tmp_path, monkeypatch):
+def test_damaged_minari_datasets_are_refused(tmp_path, monkeypatch, random_steps):
     minari = pytest.importorskip("minari")
     from minari.data_collector import EpisodeBuffer
 
@@ -239,15 +230,9 @@ def test_damaged_minari_datasets_are_refused(tmp_path, monkeypatch):
     env = gym.make(PM2)
     buffers = []
     for i in range(2):
-        obs, _ = env.reset(seed=i)
-        observations, actions = [obs], []
-        for _ in range(3):
-            action = env.action_space.sample()
-            obs, *_ = env.step(action)
-            observations.append(obs)
-            actions.append(action)
+        observations, actions = random_steps(env, 3, seed=i)
         buffers.append(EpisodeBuffer(id=i, seed=i, observations={k: np.stack([o[k] for o in observations])
-                                                                 for k in obs},
+                                                                 for k in observations[0]},
                                      actions=np.stack(actions), rewards=[0.0] * 3, terminations=[False] * 3,
                                      truncations=[False, False, True], infos={}))
     with warnings.catch_warnings():

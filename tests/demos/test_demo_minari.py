@@ -118,15 +118,9 @@ def test_missing_dataset_is_not_downloaded(datasets_path):
         load_minari("test/nothing-v0")
 
 
-def test_non_goal_dataset_is_rejected(datasets_path, make_env):
+def test_non_goal_dataset_is_rejected(datasets_path, make_env, random_steps):
     env = make_env("Pendulum-v1", max_episode_steps=3)
-    obs, _ = env.reset(seed=0)
-    observations, actions = [obs], []
-    for _ in range(3):
-        action = env.action_space.sample()
-        obs, *_ = env.step(action)
-        observations.append(obs)
-        actions.append(action)
+    observations, actions = random_steps(env, 3, seed=0)
     buffer = EpisodeBuffer(
         id=0,
         observations=np.stack(observations),

@@ -130,6 +130,19 @@ def test_load_of_another_algorithms_zip_names_the_file_and_the_algorithm(algo: t
     assert "not GoalGAIL" in str(info.value)
 
 
+def _edit_saved_data(path, out_path, edit) -> None:
+    """Copy the zip at ``path`` to ``out_path`` with its ``data`` member passed through ``edit`` (a dict -> None):
+    a zip as an earlier version, or a hand-edited one, would have it."""
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(out_path, "w") as dst:
+        for member in src.namelist():
+            raw = src.read(member)
+            if member == "data":
+                data = json.loads(raw)
+                edit(data)
+                raw = json.dumps(data).encode()
+            dst.writestr(member, raw)
+
+
 def _old_layout(path, old_path) -> None:
     """Rewrite a GoalGAIL zip in the earlier layout: the discriminator as ``discriminator(.optimizer).pth``."""
     with zipfile.ZipFile(path) as src, zipfile.ZipFile(old_path, "w") as dst:
@@ -252,14 +265,7 @@ def test_load_by_another_goalgail_learner_names_both(tmp_path) -> None:
 
     # A zip saved before the learner class was recorded: told apart by its settings.
     old = tmp_path / "t_old.zip"
-    with zipfile.ZipFile(td3_path) as src, zipfile.ZipFile(old, "w") as dst:
-        for member in src.namelist():
-            raw = src.read(member)
-            if member == "data":
-                data = json.loads(raw)
-                del data["goalgail_learner"]
-                raw = json.dumps(data).encode()
-            dst.writestr(member, raw)
+    _edit_saved_data(td3_path, old, lambda data: data.pop("goalgail_learner"))
     with pytest.raises(ValueError, match="was saved by GoalGAILTD3, not by GoalGAIL"):
         GoalGAIL.load(old, env=venv, device="cpu")
 
@@ -327,15 +333,12 @@ def test_zip_saved_with_the_flat_discriminator_settings_loads(tmp_path) -> None:
     model = _goalgail(venv, discriminator_kwargs=dict(net_arch=[6], use_achieved_goal=False)).learn(30)
     path, old = tmp_path / "goalgail.zip", tmp_path / "goalgail_flat.zip"
     model.save(path)
-    with zipfile.ZipFile(path) as src, zipfile.ZipFile(old, "w") as dst:
-        for member in src.namelist():
-            raw = src.read(member)
-            if member == "data":
-                data = json.loads(raw)
-                del data["discriminator_kwargs"]
-                data.update(disc_net_arch=[6], disc_use_achieved_goal=False)
-                raw = json.dumps(data).encode()
-            dst.writestr(member, raw)
+
+    def flatten(data: dict) -> None:
+        del data["discriminator_kwargs"]
+        data.update(disc_net_arch=[6], disc_use_achieved_goal=False)
+
+    _edit_saved_data(path, old, flatten)
     loaded = GoalGAIL.load(old, env=venv, device="cpu")
     assert loaded.discriminator_kwargs == dict(net_arch=[6], use_achieved_goal=False)
     assert not hasattr(loaded, "disc_net_arch")
