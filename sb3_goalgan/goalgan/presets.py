@@ -46,7 +46,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "labeler": {"name": "both", "n_rollouts": 1},
                 "guards": [],
                 "gan_kwargs": _GAN_C1,
-                "evidence": "README.md results: Point mass 2-D ... 6-D, TRPO at 500k (suite pointmass, goalgan)",
+                "evidence": "README.md results: Point mass 2-D ... 6-D, TRPO at 500k (suite pointmass, goalgan); "
+                            "Point mass 2-D ... 6-D, PPO (8 envs) at 500k (suite pointmass_ppo, goalgan)",
             },
             "fit_all": {
                 "method": {"gan_iterations": 200, "init_gan_iterations": 500, "init_episodes": 20,
@@ -118,7 +119,8 @@ _BASELINE: dict[str, Any] = {"labeler": "episodes", "guards": []}
 
 #: Goal spaces the presets were measured on, per family (the "which to use" table's column).
 _GOAL_SPACES = {
-    "on_policy": "N-dim point mass (goal box), U-maze with TRPO: labeler 'episodes' (zoo_configs/goalgan_trpo.yml)",
+    "on_policy": "N-dim point mass (goal box) with TRPO and PPO; U-maze with TRPO: labeler 'episodes' "
+                 "(zoo_configs/goalgan_trpo.yml)",
     "off_policy_her": "U-maze and point mass (fixed start, -1 / 0 reward); multi-path maze: + 200 goals, frontier "
                       "guard, reflected goals (suite medium_sac)",
     "paper": "any (the paper's point mass and mazes)",
