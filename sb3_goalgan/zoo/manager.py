@@ -19,6 +19,8 @@ Imports ``rl_zoo3`` (which patches Gymnasium's ``TimeLimit``): used by the launc
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from typing import Any
 
@@ -88,6 +90,21 @@ class GoalExperimentManager(ExperimentManager):
             if path is not None:
                 print(f"Continuing the curriculum saved in {path}")
         return result
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        # rl-zoo3 prints the whole entry before anything reads it: check the YAML's callbacks and wrappers first, so
+        # that a misspelled key's message is not buried under the entry's dump.
+        dump = io.StringIO()
+        with contextlib.redirect_stdout(dump):
+            hyperparams, saved = super().read_hyperparameters()
+        source = checks.Source(self.config, self.env_name.gym_id, set(self.custom_hyperparams or {}))
+        try:
+            checks.check_yaml_classes(hyperparams, source)
+        except checks.YamlKeyError:
+            print(dump.getvalue().splitlines()[0])  # "Loading hyperparameters from: <file>"
+            raise
+        print(dump.getvalue(), end="")
+        return hyperparams, saved
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         source = checks.Source(self.config, self.env_name.gym_id, set(self.custom_hyperparams or {}))

@@ -258,7 +258,8 @@ def test_yaml_key_errors_name_file_entry_key_and_closest(tmp_path):
                          capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
     assert out.returncode == 1 and "Traceback" not in out.stderr
     lines = out.stderr.strip().splitlines()
-    assert len(lines) <= 30, out.stderr
+    assert len(lines) + len(out.stdout.strip().splitlines()) <= 30, out.stdout + out.stderr  # all the user reads
+    assert "Default hyperparameters" not in out.stdout  # the entry's dump comes only once it passed the checks
     assert f"{bad}, entry 'PointMaze_UMaze-v3'" in lines[0] and "GoalGANCallback" in lines[0]
     assert "unknown key 'n_goalz' (did you mean 'n_goals'?)" in out.stderr
 
