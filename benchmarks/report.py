@@ -43,6 +43,9 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          methods=["goalgan", "uniform_feasible", "uniform_l2", "fit_all", "oracle"], threshold=0.95,
          command=f"{_RUN} --suite umaze_trpo --methods goalgan uniform_feasible uniform_l2 fit_all oracle "
                  "--seeds 0 1 2"),
+    dict(title="U-maze, fixed start, PPO (8 envs)", suite="umaze_ppo", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "uniform_feasible", "uniform"], threshold=0.9,
+         command=f"{_RUN} --suite umaze_ppo --seeds 0 1 2"),
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible"], threshold=0.9,
          command=f"{_RUN} --suite umaze_sac_neg --methods goalgan uniform_feasible --seeds 0 1 2"),
