@@ -46,6 +46,11 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
     dict(title="U-maze, fixed start, PPO (8 envs)", suite="umaze_ppo", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible", "uniform"], threshold=0.9,
          command=f"{_RUN} --suite umaze_ppo --seeds 0 1 2"),
+    dict(title="U-maze, fixed start, PPO (8 envs): Goal GAN with the stall guard", suite="umaze_ppo",
+         env="PointMaze_UMaze-v3", methods=["umaze_ppo-stall/goalgan", "goalgan", "uniform_feasible", "uniform"],
+         threshold=0.9, command=f"{_RUN} --suite umaze_ppo --methods goalgan --seeds 0 1 2 --tag stall --overrides "
+                                "'{\"curriculum\": {\"guards\": [{\"name\": \"stall\", \"patience\": 2, "
+                                "\"threshold\": 0.1}]}}'"),
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
          methods=["goalgan", "uniform_feasible"], threshold=0.9,
          command=f"{_RUN} --suite umaze_sac_neg --methods goalgan uniform_feasible --seeds 0 1 2"),
