@@ -107,8 +107,8 @@ class GoalExperimentManager(ExperimentManager):
         return hyperparams, saved
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+        # The callbacks' and wrappers' keys were checked in read_hyperparameters, the only source of this dict.
         source = checks.Source(self.config, self.env_name.gym_id, set(self.custom_hyperparams or {}))
-        checks.check_yaml_classes(hyperparams, source)  # callbacks and wrappers: rl-zoo3 builds them in super()
         try:
             self.parts = build.job_parts(ZooEntry(self.config, self.env_name.gym_id, hyperparams), self.algo)
         except ValueError as exc:  # names the file and entry; say which keys came from the command line
@@ -199,7 +199,7 @@ class GoalExperimentManager(ExperimentManager):
     # -- helpers ----------------------------------------------------------------------------------------------------
     def _prepare_demonstrations(self, hyperparams: dict[str, Any]) -> None:
         """Record the config's demonstrations if its ``.npz`` path is missing (goalGAIL modes that use demos)."""
-        if self.algo not in PROJECT_ALGOS or hyperparams.get("mode", "goalgail") == "her":
+        if self.algo not in PROJECT_ALGOS or hyperparams.get("mode", "goalgail") in build.MODES_WITHOUT_DEMOS:
             return
         kwargs = hyperparams.get("replay_buffer_kwargs")
         if isinstance(kwargs, str):
