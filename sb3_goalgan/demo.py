@@ -24,7 +24,6 @@ goals are a strong baseline because HER relabels every episode onto the goals it
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
 import json
 import os
@@ -98,13 +97,15 @@ def _mean_ci(values: list[float]) -> str:
 
 def _at_budget(rows: list[dict[str, Any]], steps: int) -> float:
     """Coverage of the last evaluation at or before ``steps`` env steps (the run's last one past its budget)."""
-    before = [r for r in rows if int(float(r["env_steps"])) <= steps * 1.05]
+    before = [r for r in rows if r["env_steps"] <= steps * 1.05]
     return float((before or rows)[-1]["coverage"])
 
 
 def benchmark_reference(demo: str, steps: int) -> dict[str, list[float]]:
     """The benchmark suite's own per-seed coverage at ``steps`` where the checkout has its result CSVs (else ``{}``):
     what the demo's seeds are compared with."""
+    from sb3_goalgan.common.results import read_rows
+
     spec = DEMOS[demo]
     folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks", "results",
                           "goalgan")
@@ -114,8 +115,7 @@ def benchmark_reference(demo: str, steps: int) -> dict[str, list[float]]:
             path = os.path.join(folder, f"{spec['suite']}__{spec['env'].replace('/', '_')}__{method}__s{seed}.csv")
             if not os.path.exists(path):
                 return {}
-            with open(path, newline="") as f:
-                found.setdefault(method, []).append(_at_budget(list(csv.DictReader(f)), steps))
+            found.setdefault(method, []).append(_at_budget(read_rows(path), steps))
     return found
 
 
