@@ -10,9 +10,9 @@ the settings the callback resolves, and the result row that backs it.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 
+from sb3_goalgan.common.io import replace_marked_block
 from sb3_goalgan.goalgan.presets import describe_presets
 
 START, END = "<!-- which-to-use:start -->", "<!-- which-to-use:end -->"
@@ -48,16 +48,11 @@ def update_readme(path: str) -> bool:
     :raises ValueError: the README has no ``which-to-use`` markers
     """
     with open(path, encoding="utf-8") as f:
-        text = f.read()
-    if readme_block(text) is None:
+        before = f.read()
+    if not replace_marked_block(path, START, END, which_to_use_table()):
         raise ValueError(f"{path}: no {START} ... {END} block to write the table into")
-    new = _BLOCK.sub(lambda _: f"{START}\n{which_to_use_table()}\n{END}", text)
-    if new != text:
-        tmp = path + ".tmp"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(new)
-        os.replace(tmp, path)
-    return new != text
+    with open(path, encoding="utf-8") as f:
+        return f.read() != before
 
 
 def main(argv: list[str] | None = None) -> None:
