@@ -14,14 +14,13 @@ from typing import Any
 
 import numpy as np
 from aggregate import aggregate, finished_jobs, headline_table, load_groups
-from suites import CRITIC, PREDICTOR, TARGET_VARIANTS
+from suites import CRITIC, FRONTIER, MEDIUM_PRESET, PREDICTOR, ROLLOUT_LABELS
 from targets import longest_goid_drought, stable, write_targets
 
 from sb3_goalgan.common.io import atomic_write_text, read_json, replace_marked_block
 
 _RUN = "python benchmarks/run.py"
 _PREDICTOR_JSON = json.dumps(PREDICTOR)
-_MEDIUM_TAG, _MEDIUM_OVERRIDES = TARGET_VARIANTS["medium_sac"]
 
 #: The README's result rows per area: every method at the same env steps, on the finished jobs (a row appears once
 #: a job of it has finished; a ``suite/method`` is a method of another suite, e.g. a ``--tag`` variant).
@@ -52,8 +51,17 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
                                 "'{\"curriculum\": {\"guards\": [{\"name\": \"stall\", \"patience\": 2, "
                                 "\"threshold\": 0.1}]}}'"),
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0 reward", suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
-         methods=["goalgan", "uniform_feasible"], threshold=0.9,
-         command=f"{_RUN} --suite umaze_sac_neg --methods goalgan uniform_feasible --seeds 0 1 2"),
+         methods=["goalgan", "uniform_feasible", "uniform", "mega"], threshold=0.9,
+         command=f"{_RUN} --suite umaze_sac_neg --seeds 0 1 2"),
+    # The off-policy preset (the suite's own Goal GAN) beside the rows it replaces: the same settings measured as a
+    # --tag variant before they became the default, and the earlier default (episode + rollout labels, no guards).
+    dict(title="U-maze, fixed start, SAC + HER, -1 / 0: the off-policy preset vs the settings it replaces",
+         suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
+         methods=["goalgan", "umaze_sac_neg-predictor/goalgan", "umaze_sac_neg-rollout-labels/goalgan",
+                  "uniform_feasible"],
+         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2` and `{_RUN} --suite "
+                                f"umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag rollout-labels --overrides "
+                                f"'{json.dumps(ROLLOUT_LABELS)}'"),
     # The Goal GAN issue's curriculum options (success-model labels, stall push, goal replay) as a --tag variant.
     dict(title="U-maze, fixed start, TRPO: Goal GAN with success-model labels", suite="umaze_trpo",
          env="PointMaze_UMaze-v3", methods=["umaze_trpo-predictor/goalgan", "goalgan", "uniform_feasible"],
@@ -63,13 +71,8 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          env="sb3_goalgan_PointMass4D-v0", methods=["pointmass-predictor/goalgan", "goalgan", "oracle"],
          threshold=0.95, command=f"{_RUN} --suite pointmass --envs sb3_goalgan/PointMass4D-v0 --methods goalgan "
                                  f"--seeds 0 1 2 --steps 600000 --tag predictor --overrides '{_PREDICTOR_JSON}'"),
-    dict(title="U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with success-model labels", suite="umaze_sac_neg",
-         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-predictor/goalgan", "goalgan", "uniform_feasible", "mega"],
-         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag predictor "
-                                f"--overrides '{_PREDICTOR_JSON}'"),
     dict(title="U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with critic labels", suite="umaze_sac_neg",
-         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-critic/goalgan", "umaze_sac_neg-predictor/goalgan",
-                                            "uniform_feasible", "mega"],
+         env="PointMaze_UMaze-v3", methods=["umaze_sac_neg-critic/goalgan", "goalgan", "uniform_feasible", "mega"],
          threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag critic "
                                 f"--overrides '{json.dumps(CRITIC)}'"),
     dict(title="Multi-path maze (PointMaze_Medium), TRPO", suite="medium_trpo", env="PointMaze_Medium-v3",
@@ -80,20 +83,18 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
       for title, suite, env in [("Multi-path maze, SAC + HER", "medium_sac", "PointMaze_Medium-v3"),
                                 ("Large maze, SAC + HER", "large_sac", "PointMaze_Large-v3"),
                                 ("Ant U-maze, SAC + HER", "antumaze_sac", "AntMaze_UMaze-v5")]),
-    # 200 goals per iteration: the multi-path maze's variant with three finished seeds.
-    dict(title="Multi-path maze, SAC + HER: Goal GAN with 200 goals per iteration", suite="medium_sac",
-         env="PointMaze_Medium-v3", methods=["medium_sac-ngoals200/goalgan", "goalgan", "uniform_feasible", "mega",
-                                             "uniform"],
-         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag ngoals200 "
-                                "--overrides '{\"curriculum\": {\"n_goals\": 200}}'"),
-    # The setting the multi-path maze's targets are read on (suites.TARGET_VARIANTS): 200 goals, frontier push,
-    # reflected goals.
-    dict(title="Multi-path maze, SAC + HER: Goal GAN with 200 goals, frontier push, reflected goals",
-         suite="medium_sac", env="PointMaze_Medium-v3",
-         methods=[f"medium_sac-{_MEDIUM_TAG}/goalgan", "medium_sac-ngoals200/goalgan", "uniform_feasible", "mega",
-                  "uniform"],
-         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag {_MEDIUM_TAG} "
-                                f"--overrides '{json.dumps(_MEDIUM_OVERRIDES)}'"),
+    # The suite's own Goal GAN (200 goals, frontier push, reflected goals) beside the rows it replaces: the same
+    # settings measured as a --tag variant before they became the suite's own, 200 goals alone, the preset alone.
+    dict(title="Multi-path maze, SAC + HER: the suite's Goal GAN vs the settings it replaces", suite="medium_sac",
+         env="PointMaze_Medium-v3",
+         methods=["goalgan", "medium_sac-ngoals200-frontier/goalgan", "medium_sac-ngoals200/goalgan",
+                  "medium_sac-ngoals20/goalgan", "uniform_feasible"],
+         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --steps 200000` and "
+                                f"`{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag ngoals200-frontier "
+                                f"--overrides '{json.dumps(FRONTIER)}'` and `{_RUN} --suite medium_sac --methods "
+                                "goalgan --seeds 0 1 2 --tag ngoals200 --overrides '{\"curriculum\": {\"n_goals\": "
+                                f"200}}}}'` and `{_RUN} --suite medium_sac --methods goalgan --seeds 0 --tag ngoals20 "
+                                f"--overrides '{json.dumps(MEDIUM_PRESET)}'"),
     dict(title="Ant in free space (AntMaze_Open), SAC + HER", suite="antopen_sac", env="AntMaze_Open-v5",
          methods=["goalgan", "uniform"], threshold=0.9, command=f"{_RUN} --suite antopen_sac"),
     *(dict(title=f"Point mass {n}-D, SAC + HER", suite="pointmass_sac", env=f"sb3_goalgan_PointMass{n}D-v0",

@@ -77,7 +77,7 @@ _ORACLE_POINT_MASS = {"oracle": {"curriculum": dict(method={"name": "oracle", "n
 # The SAC + HER Goal GAN of the off-policy preset (sb3_goalgan/goalgan/presets.py), spelled out: labels from the
 # success model (free and graded where 20 goals per 10k steps get 0-2 attempts each), a stalled goal set pushed
 # outward, old goals replayed against forgetting. The rows measured before it became the default ran it as
-# `--tag predictor --overrides '<this JSON>'`.
+# `--tag predictor --overrides '<this JSON>'`; the suites' own Goal GAN rows have run it since.
 PREDICTOR = {"curriculum": dict(labeler="predictor", guards=[{"name": "stall", "patience": 2, "threshold": 0.1},
                                                               {"name": "replay", "fraction": 0.2}])}
 # PREDICTOR with the labels from the learner's critic, calibrated on the episodes (labeler "critic"), instead of
@@ -89,16 +89,12 @@ ROLLOUT_LABELS = {"curriculum": dict(labeler={"name": "both", "n_rollouts": 1}, 
 # The multi-path maze's Goal GAN, its suite's own: the off-policy preset with 200 goals per iteration (20 gave each
 # goal too few attempts for the success model), the frontier push when the goal buffer stops spreading and noisy goals
 # reflected back into the goal box rather than clipped onto its walls. Chosen on seed 2; seeds 0 and 1 were run after
-# it with no change. Its earlier setting, the preset alone: `--tag ngoals20 --overrides '<MEDIUM_PRESET JSON>'`.
+# it with no change; those rows, measured before it became the suite's own, are `--tag ngoals200-frontier --overrides
+# '<this JSON>'`. Its earlier setting, the preset alone: `--tag ngoals20 --overrides '<MEDIUM_PRESET JSON>'`.
 FRONTIER = {"curriculum": dict(n_goals=200, guards=[*PREDICTOR["curriculum"]["guards"],
                                                     {"name": "frontier", "patience": 2}],
                                method={"name": "goalgan", "out_of_bounds": "reflect"})}
 MEDIUM_PRESET = {"curriculum": dict(n_goals=20, guards=PREDICTOR["curriculum"]["guards"], method="goalgan")}
-# The ``--tag`` variant whose Goal GAN a suite's targets are read on, where it is not the suite's own job: the rows
-# of the settings that are now these suites' defaults were measured under these tags (before they became defaults);
-# an entry leaves once its suite's default jobs are rerun.
-TARGET_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {"umaze_sac_neg": ("predictor", PREDICTOR),
-                                                          "medium_sac": ("ngoals200-frontier", FRONTIER)}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
 _PICTURES = {"pictures": ("goalgan",)}
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 from aggregate import Group, _interval, finished_jobs, load_groups, separated
-from suites import SUITES, TARGET_VARIANTS
+from suites import SUITES
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
 from sb3_goalgan.common.stats import bootstrap_ci
@@ -32,20 +32,20 @@ MET, NOT_MET, NOT_SHOWN, NOT_MEASURED = "met", "not met", "not shown", "not meas
 
 @dataclass
 class Verdict:
-    """One target: its wording, its status and the figure it rests on; ``issue``: set by the issue's list."""
+    """One target: its wording, its status and the figure it rests on; ``topic``: set by the list it is in."""
 
     target: str
     status: str
     figure: str
-    issue: int = 0
+    topic: str = ""
 
 
 Groups = dict[tuple[str, str, str], Group]
 
 
-def _of_issue(issue: int, verdicts: list[Verdict]) -> list[Verdict]:
+def _of_topic(topic: str, verdicts: list[Verdict]) -> list[Verdict]:
     for verdict in verdicts:
-        verdict.issue = issue
+        verdict.topic = topic
     return verdicts
 
 
@@ -77,10 +77,10 @@ def _steps_to(group: Group, threshold: float) -> tuple[float, bool, str]:
 
 
 def steps_ratio(groups: Groups, suite: str, env: str, method: str, other: str, threshold: float,
-                at_most: float) -> Verdict:
+                at_most: float, seeds: Sequence[int] | None = None) -> Verdict:
     """Target: env steps to ``threshold``, mean over seeds, ``method`` <= ``at_most`` x ``other``."""
     target = f"{suite}: env steps to {threshold}, {method} <= {at_most:g}x {other}"
-    (a, why_a), (b, why_b) = _group(groups, suite, env, method), _group(groups, suite, env, other)
+    (a, why_a), (b, why_b) = _group(groups, suite, env, method, seeds), _group(groups, suite, env, other, seeds)
     if a is None or b is None:
         return Verdict(target, NOT_MEASURED, "; ".join(w for w in (why_a, why_b) if w))
     (mean_a, cens_a, text_a), (mean_b, cens_b, text_b) = _steps_to(a, threshold), _steps_to(b, threshold)
@@ -97,6 +97,19 @@ def steps_ratio(groups: Groups, suite: str, env: str, method: str, other: str, t
     if status == NOT_SHOWN:
         figure += " (a censored mean: the ratio is only bounded)"
     return Verdict(target, status, figure)
+
+
+def steps_at_most(groups: Groups, suite: str, env: str, method: str, threshold: float, at_most: float) -> Verdict:
+    """Target: env steps to ``threshold``, mean over seeds, <= ``at_most`` (a censored mean can only prove "not
+    met")."""
+    target = f"{suite}: env steps to {threshold}, {method} mean <= {at_most / 1000:.0f}k"
+    group, why = _group(groups, suite, env, method)
+    if group is None:
+        return Verdict(target, NOT_MEASURED, why)
+    mean, censored, text = _steps_to(group, threshold)
+    if not censored:
+        return Verdict(target, MET if mean <= at_most else NOT_MET, text)
+    return Verdict(target, NOT_MET if mean > at_most else NOT_SHOWN, text)
 
 
 def _values_at(group: Group, steps: float) -> np.ndarray | None:
@@ -158,6 +171,48 @@ def compared_at(groups: Groups, suite: str, env: str, method: str, other: str, s
     return Verdict(target, MET, f"{method} {_interval_text(va)} vs {other} {_interval_text(vb)}: {verdict}")
 
 
+def not_below_interval(groups: Groups, suite: str, env: str, method: str, reference: str, steps: float) -> Verdict:
+    """Target: a rerun loses nothing: ``method``'s mean at ``steps`` is not below the 95% interval of
+    ``reference`` there (above it counts as kept)."""
+    target = f"{suite} {env}: {method} at {steps / 1000:.0f}k not below {reference}'s 95% interval"
+    va, vb, why = _pair_at(groups, suite, env, method, reference, steps)
+    if va is None or vb is None:
+        return Verdict(target, NOT_MEASURED, why)
+    low, _ = bootstrap_ci(vb)
+    return Verdict(target, MET if np.mean(va) >= low else NOT_MET,
+                   f"{method} {_interval_text(va)} vs {reference} {_interval_text(vb)}")
+
+
+def separated_above(groups: Groups, suite: str, env: str, method: str, others: Sequence[str], steps: float) -> Verdict:
+    """Target: ``method``'s 95% interval at ``steps`` above each of ``others``' (no overlap)."""
+    target = f"{suite} {env}: {method} at {steps / 1000:.0f}k separated above {', '.join(others)}"
+    figures, ok = [], True
+    for other in others:
+        va, vb, why = _pair_at(groups, suite, env, method, other, steps)
+        if va is None or vb is None:
+            return Verdict(target, NOT_MEASURED, why)
+        above = np.mean(va) > np.mean(vb) and separated(_interval(va), _interval(vb))
+        ok &= bool(above)
+        figures.append(f"{other} {_interval_text(vb)}{'' if above else ' (not separated)'}")
+        head = f"{method} {_interval_text(va)} vs "
+    return Verdict(target, MET if ok else NOT_MET, head + "; ".join(figures))
+
+
+def every_seed_steady(groups: Groups, suite: str, env: str, method: str,
+                      seeds: Sequence[int] | None = None, within: float = 0.05) -> Verdict:
+    """Target: no forgetting at the end: each of every seed's last three evaluations within ``within`` of its best."""
+    target = f"{suite} {env}: every {method} seed's last 3 evaluations within {within:g} of its best"
+    group, why = _group(groups, suite, env, method, seeds)
+    if group is None:
+        return Verdict(target, NOT_MEASURED, why)
+    misses = [f"seed {seed}: best {values.max():.2f}, last 3 {', '.join(f'{v:.2f}' for v in values[-3:])}"
+              for seed in (group.seeds if seeds is None else seeds)
+              for values in [group.curves[seed][1]] if values[-3:].min() < values.max() - within]
+    return Verdict(target, NOT_MET if misses else MET,
+                   "; ".join(misses) or f"{len(group.seeds if seeds is None else seeds)} of "
+                                        f"{len(group.seeds if seeds is None else seeds)} seeds steady")
+
+
 def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], target: str,
                  seeds: Sequence[int] | None = None) -> Verdict:
     """Target: every one of ``methods`` finished on ``seeds`` (default: its suite's): a table the issue asks for."""
@@ -178,21 +233,16 @@ def with_issue_options(info: dict[str, Any]) -> bool:
         and bool(kwargs.get("replay_old_fraction"))
 
 
-def target_tag(suite: str) -> str:
-    """The ``--tag`` of the variant a suite's targets are read on (:data:`suites.TARGET_VARIANTS`), else ``""``."""
-    return TARGET_VARIANTS[suite][0] if suite in TARGET_VARIANTS else ""
-
-
 def _goalgan_jobs(folder: str, issue_options: bool) -> list[tuple[str, dict[str, Any], list[dict[str, Any]]]]:
-    """(job, summary, rows) of every finished Goal GAN job of a suite's own settings, of its ``-predictor`` tag
-    (the suite with ``--overrides`` :data:`suites.PREDICTOR`) or of its :data:`suites.TARGET_VARIANTS` tag that ran
-    with the issue's curriculum options, or (``issue_options=False``) without them. Other ``--tag`` variants are
-    one-off experiments (each in the results README), not what the targets are about."""
+    """(job, summary, rows) of every finished Goal GAN job of a suite's own settings or of its ``-predictor`` tag
+    (the suite with ``--overrides`` :data:`suites.PREDICTOR`) that ran with the issue's curriculum options, or
+    (``issue_options=False``) without them. Other ``--tag`` variants are one-off experiments (each in the results
+    README), not what the targets are about."""
     out = []
     for csv_path, info, rows in finished_jobs(folder, "*__goalgan__s*.json"):
         suite, _, tag = os.path.basename(csv_path).split("__")[0].partition("-")
         if (suite in SUITES and SUITES[suite].kind == "curriculum"
-                and tag in ("", "predictor", target_tag(suite))
+                and tag in ("", "predictor")
                 and with_issue_options(info) == issue_options):
             out.append((os.path.basename(csv_path)[: -len(".csv")], info, rows))
     return out
@@ -248,21 +298,15 @@ def _costly(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     return None if steps <= 0.15 and time <= 0.15 else f"{steps:.0%} of env steps, {time:.0%} of train time"
 
 
-def target_goalgan(suite: str) -> str:
-    """The Goal GAN group a suite's targets are read on: its :data:`suites.TARGET_VARIANTS` tag's, else its own."""
-    tag = target_tag(suite)
-    return f"{suite}-{tag}/goalgan" if tag else "goalgan"
-
-
 def goalgan_targets(folder: str) -> list[Verdict]:
-    """The Goal GAN issue's (#13) targets."""
+    """The first Goal GAN targets: the mazes' ratios to the baselines, stability, no stall, the curriculum's cost."""
     groups = load_groups(folder, "coverage", finished_only=True)
-    out = [steps_ratio(groups, suite, env, target_goalgan(suite), "uniform", 0.9, 0.5)
+    out = [steps_ratio(groups, suite, env, "goalgan", "uniform", 0.9, 0.5)
            for suite, env in (("medium_sac", "PointMaze_Medium-v3"), ("large_sac", "PointMaze_Large-v3"),
                               ("antumaze_sac", "AntMaze_UMaze-v5"))]
     for suite, env in (("umaze_sac_neg", "PointMaze_UMaze-v3"), ("medium_sac", "PointMaze_Medium-v3"),
                        ("large_sac", "PointMaze_Large-v3")):
-        out += [steps_ratio(groups, suite, env, target_goalgan(suite), other, 0.9, 1.0)
+        out += [steps_ratio(groups, suite, env, "goalgan", other, 0.9, 1.0)
                 for other in ("uniform_feasible", "mega")]
     out += [
         *per_job(folder, "stability: on every Goal GAN job the mean of the last 3 evaluations >= best - 0.05",
@@ -274,7 +318,7 @@ def goalgan_targets(folder: str) -> list[Verdict]:
     out += [level_at(groups, "pointmass", f"sb3_goalgan/PointMass{n}D-v0", "goalgan", 500_000, 0.95)
             for n in (2, 3, 4)]
     out.append(level_at(groups, "umaze_trpo", "PointMaze_UMaze-v3", "goalgan", 350_000, 0.95))
-    return _of_issue(13, out)
+    return _of_topic("Goal GAN", out)
 
 
 def _throughput(folder: str, suite: str, what: str) -> list[Verdict]:
@@ -290,7 +334,7 @@ def _throughput(folder: str, suite: str, what: str) -> list[Verdict]:
 
 
 def goalgail_targets(folder: str) -> list[Verdict]:
-    """The goalGAIL issue's (#14) targets."""
+    """The first goalGAIL targets: expert and noisy-expert PickAndPlace, TQC, FetchPush, throughput."""
     groups = load_groups(folder, "success_rate", finished_only=True)
     pnp, push = "FetchPickAndPlace-v4", "FetchPush-v4"
     out = [
@@ -310,15 +354,48 @@ def goalgail_targets(folder: str) -> list[Verdict]:
         *_throughput(folder, "throughput", "vs SB3 DDPG + HER"),
         *_throughput(folder, "throughput_tqc", "vs sb3-contrib TQC + HER"),
     ]
-    return _of_issue(14, out)
+    return _of_topic("goalGAIL", out)
 
 
-TARGETS = {"goalgan": goalgan_targets, "goalgail": goalgail_targets}
+def preset_targets(folder: str) -> list[Verdict]:
+    """The presets' targets: each suite's own Goal GAN (no ``--tag``: the preset, plus the multi-path maze's own
+    settings) as fast as the variants it replaced, and the on-policy rows kept on a rerun of the current code
+    (``--tag rerun``, the same command)."""
+    groups = load_groups(folder, "coverage", finished_only=True)
+    out = [steps_at_most(groups, "umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan", 0.9, 55_000),
+           steps_at_most(groups, "medium_sac", "PointMaze_Medium-v3", "goalgan", 0.9, 130_000)]
+    out += [not_below_interval(groups, "pointmass", f"sb3_goalgan/PointMass{n}D-v0", "pointmass-rerun/goalgan",
+                               "goalgan", 500_000) for n in range(2, 7)]
+    out.append(not_below_interval(groups, "umaze_trpo", "PointMaze_UMaze-v3", "umaze_trpo-rerun/goalgan", "goalgan",
+                                  1_000_000))
+    return _of_topic("presets", out)
+
+
+def payoff_targets(folder: str) -> list[Verdict]:
+    """Where the curriculum pays off: the large maze on 3 seeds, PPO on the point mass, no forgetting in 4-D."""
+    groups = load_groups(folder, "coverage", finished_only=True)
+    large = ("large_sac", "PointMaze_Large-v3")
+    out = [steps_ratio(groups, *large, "goalgan", "uniform", 0.8, 0.7, seeds=(0, 1, 2)),
+           steps_ratio(groups, *large, "goalgan", "mega", 0.8, 1.0, seeds=(0, 1, 2))]
+    for n in range(2, 7):
+        env = f"sb3_goalgan/PointMass{n}D-v0"
+        out += [level_at(groups, "pointmass_ppo", env, "goalgan", 500_000, 0.9 if n == 6 else 0.95),
+                separated_above(groups, "pointmass_ppo", env, "goalgan", ("uniform", "uniform_l2", "fit_all"),
+                                500_000),
+                every_seed_steady(groups, "pointmass_ppo", env, "goalgan")]
+    four = ("pointmass", "sb3_goalgan/PointMass4D-v0")
+    out += [level_at(groups, *four, "goalgan", 600_000, 0.95, seeds=(0, 1, 2)),
+            every_seed_steady(groups, *four, "goalgan", seeds=(0, 1, 2))]
+    return _of_topic("where the curriculum pays off", out)
+
+
+TARGETS = {"goalgan": lambda folder: goalgan_targets(folder) + preset_targets(folder) + payoff_targets(folder),
+           "goalgail": goalgail_targets}
 
 
 def markdown(verdicts: Sequence[Verdict]) -> str:
-    lines = ["| issue | target | status | figure |", "|---|---|---|---|"]
-    lines += [f"| #{v.issue} | {v.target} | **{v.status}** | {v.figure} |" for v in verdicts]
+    lines = ["| topic | target | status | figure |", "|---|---|---|---|"]
+    lines += [f"| {v.topic} | {v.target} | **{v.status}** | {v.figure} |" for v in verdicts]
     return "\n".join(lines) + "\n"
 
 

@@ -1,4 +1,4 @@
-"""The issues' target checks (``benchmarks/targets.py``) on hand-made results folders."""
+"""The target checks (``benchmarks/targets.py``) on hand-made results folders."""
 
 from __future__ import annotations
 
@@ -118,26 +118,47 @@ def test_per_job_targets_split_the_issue_options_from_earlier_settings(targets, 
         "curriculum cost", old).figure
     assert all("other" not in v.figure for v in verdicts.values())
     # Nothing of the multi-path maze has run: its ratios are not measured.
-    assert verdicts["medium_sac: env steps to 0.9, medium_sac-ngoals200-frontier/goalgan <= 0.5x uniform"].status \
-        == "not measured"
+    assert verdicts["medium_sac: env steps to 0.9, goalgan <= 0.5x uniform"].status == "not measured"
 
 
-def test_a_suites_targets_read_its_target_variant(targets, tmp_path):
-    """The multi-path maze's targets are on its ``suites.TARGET_VARIANTS`` tag, not on the suite's own Goal GAN,
-    and that tag's jobs count in the per-job targets."""
-    folder, env = str(tmp_path), "PointMaze_Medium-v3"
+def test_the_presets_targets_read_the_suites_own_goalgan_and_the_rerun(targets, tmp_path):
+    """The presets' targets are on each suite's own Goal GAN (a ``--tag`` variant does not count for them), and a
+    rerun is kept when its mean is not below the earlier rows' interval."""
+    folder, maze = str(tmp_path), "PointMaze_Medium-v3"
+    for seed, reach in enumerate((100_000, 120_000, 140_000)):
+        _job(folder, "medium_sac", maze, "goalgan", seed, _curve(reach))
+        _job(folder, "medium_sac-ngoals200-frontier", maze, "goalgan", seed, _curve(20_000))
+        _job(folder, "umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan", seed, _curve(40_000 if seed else 200_000))
+    env = "sb3_goalgan/PointMass3D-v0"
+    for seed, (before, now) in enumerate(((0.97, 0.98), (0.99, 0.90), (0.98, 0.96))):
+        _job(folder, "pointmass", env, "goalgan", seed, [(0, 0.1), (500_000, before)])
+        _job(folder, "pointmass-rerun", env, "goalgan", seed, [(0, 0.1), (500_000, now)])
+    verdicts = {v.target: v for v in targets.preset_targets(folder)}
+    medium = verdicts["medium_sac: env steps to 0.9, goalgan mean <= 130k"]
+    assert medium.status == "met" and medium.figure.startswith("120k (100k, 120k, 140k)"), medium.figure
+    umaze = verdicts["umaze_sac_neg: env steps to 0.9, goalgan mean <= 55k"]
+    assert umaze.status == "not met" and umaze.figure.startswith("93k"), umaze.figure
+    kept = verdicts[f"pointmass {env}: pointmass-rerun/goalgan at 500k not below goalgan's 95% interval"]
+    assert kept.status == "not met", kept.figure  # 0.947 against an interval from 0.97
+    assert all(v.topic == "presets" for v in verdicts.values())
+
+
+def test_steadiness_and_separation_are_per_seed_and_per_baseline(targets, tmp_path):
+    folder, env = str(tmp_path), "sb3_goalgan/PointMass5D-v0"
     for seed in (0, 1, 2):
-        _job(folder, "medium_sac-ngoals200-frontier", env, "goalgan", seed, _curve(100_000),
-             callback_kwargs=PREDICTOR_KWARGS, label_history=[], labelling_share_of_env_steps=0.0,
-             curriculum_share_of_train_time=0.01)
-        _job(folder, "medium_sac", env, "goalgan", seed, _curve(None))  # the suite's own: never reaches 0.9
-        _job(folder, "medium_sac", env, "uniform", seed, _curve(None))
-    verdicts = {v.target: v for v in targets.goalgan_targets(folder)}
-    ratio = verdicts["medium_sac: env steps to 0.9, medium_sac-ngoals200-frontier/goalgan <= 0.5x uniform"]
-    assert ratio.status == "met" and ratio.figure.startswith("medium_sac-ngoals200-frontier/goalgan 100k"), \
-        ratio.figure
-    stability = next(v for t, v in verdicts.items() if t.startswith("stability") and "issue's" in t)
-    assert stability.figure.startswith("3 of 3 jobs"), stability.figure
+        end = [(400_000, 0.97), (450_000, 0.96), (500_000, 0.97)] if seed else [(400_000, 0.99), (450_000, 0.80),
+                                                                                 (500_000, 0.97)]
+        _job(folder, "pointmass_ppo", env, "goalgan", seed, [(0, 0.1), (350_000, 0.9), *end])
+        _job(folder, "pointmass_ppo", env, "uniform", seed, [(0, 0.05), (500_000, 0.05 + 0.01 * seed)])
+        _job(folder, "pointmass_ppo", env, "fit_all", seed, [(0, 0.05), (500_000, (0.7, 0.99, 0.5)[seed])])
+    groups = targets.load_groups(folder, "coverage", finished_only=True)
+    steady = targets.every_seed_steady(groups, "pointmass_ppo", env, "goalgan")
+    assert steady.status == "not met" and steady.figure == "seed 0: best 0.99, last 3 0.99, 0.80, 0.97"
+    assert targets.separated_above(groups, "pointmass_ppo", env, "goalgan", ("uniform",), 500_000).status == "met"
+    both = targets.separated_above(groups, "pointmass_ppo", env, "goalgan", ("uniform", "fit_all"), 500_000)
+    assert both.status == "not met" and "fit_all" in both.figure and "(not separated)" in both.figure
+    assert targets.separated_above(groups, "pointmass_ppo", env, "goalgan", ("uniform_l2",), 500_000).status \
+        == "not measured"
 
 
 def test_write_targets_reads_the_throughput_ratios(targets, tmp_path):
@@ -152,7 +173,7 @@ def test_write_targets_reads_the_throughput_ratios(targets, tmp_path):
     pushes = by_target["FetchPush runs: goalgail, her, her_bc, seeds 0 1"]
     assert pushes.status == "not measured" and "expert her_bc: seeds [] of [0, 1] finished" in pushes.figure
     text = open(os.path.join(folder, "targets.md")).read()
-    assert "| #14 | peak memory vs SB3 DDPG + HER <= 1.2x | **not met** | 1.30x" in text
+    assert "| goalGAIL | peak memory vs SB3 DDPG + HER <= 1.2x | **not met** | 1.30x" in text
     with open(os.path.join(folder, "targets.json")) as f:
         assert len(json.load(f)) == len(verdicts)
 
