@@ -32,9 +32,9 @@ _GAN_C1 = {"c": 1.0}
 
 PRESETS: dict[str, dict[str, Any]] = {
     # On-policy learners (TRPO, PPO). Labels from the training episodes topped up with one rollout per goal, the
-    # GAN's c = 1 and goal noise of 0.1 goal-box half-widths, no guards: the `pointmass` suite (TRPO, 3 seeds: 3-D
-    # 0.983 vs uniform 0.143, 4-D 0.889 vs 0.076 at 500k). The success model's free labels were worse there (4-D
-    # 0.760 vs 0.891), so they are not in this preset.
+    # GAN's c = 1 and goal noise of 0.1 goal-box half-widths, no guards: the `pointmass` suite (TRPO, 3 seeds), where
+    # the success model's free labels and the guards measured worse (benchmarks/results/goalgan/README.md), so they
+    # are not in this preset.
     "on_policy": {
         "description": "on-policy learners (TRPO, PPO)",
         "n_goals": 200,
@@ -58,12 +58,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         },
     },
     # Off-policy learners with HER (SAC + HerReplayBuffer, the -1 / 0 reward). The success model's free, graded
-    # labels, the stall guard (patience 2, threshold 0.1) and old-goal replay (0.2), the GAN's c = 1: the
-    # `umaze_sac_neg` suite, 3 seeds, env steps to coverage 0.9: 51k [32k, 81k] against 79k [37k, 141k] with
-    # episode + rollout labels and no guards. The frontier push and reflected goals are NOT in this preset: they
-    # were chosen on the multi-path maze only, together with 200 goals per set (123k vs 170k for 200 goals alone),
-    # and were never measured on the U-maze or the point mass; that suite's Goal GAN adds them itself
-    # (benchmarks/suites.py, medium_sac).
+    # labels, the stall guard (patience 2, threshold 0.1) and old-goal replay (0.2), the GAN's c = 1: chosen on the
+    # `umaze_sac_neg` suite against episode + rollout labels with no guards (env steps to coverage 0.9, 3 seeds; the
+    # figures are in benchmarks/results/goalgan/README.md). The frontier push and reflected goals are NOT in this
+    # preset: they were chosen on the multi-path maze only, together with 200 goals per set, and were never measured
+    # on the U-maze or the point mass; that suite's Goal GAN adds them itself (benchmarks/suites.py, medium_sac).
     "off_policy_her": {
         "description": "off-policy learners with HER (SAC, TD3, TQC + HerReplayBuffer)",
         "n_goals": 20,
@@ -75,8 +74,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "labeler": "predictor",
                 "guards": [{"name": "stall", "patience": 2, "threshold": 0.1}, {"name": "replay", "fraction": 0.2}],
                 "gan_kwargs": _GAN_C1,
-                "evidence": "README.md results: U-maze, fixed start, SAC + HER, -1 / 0: Goal GAN with success-model "
-                            "labels at 150k (suite umaze_sac_neg, goalgan)",
+                "evidence": "README.md results: U-maze, fixed start, SAC + HER, -1 / 0: the off-policy preset vs "
+                            "the settings it replaces (suite umaze_sac_neg, goalgan)",
             },
             "fit_all": {
                 "method": {"gan_iterations": 100, "init_gan_iterations": 300, "init_episodes": 5},
