@@ -211,9 +211,11 @@ def goal_space_strips(folder: str, n_panels: int = 6) -> list[str]:
         if not pictures:
             continue
         chosen = [pictures[i] for i in sorted(set(np.linspace(0, len(pictures) - 1, n_panels).round().astype(int)))]
-        fig, axes = plt.subplots(1, len(chosen), figsize=(3.2 * len(chosen), 3.0), squeeze=False)
-        for ax, path in zip(axes[0], chosen):
-            ax.imshow(plt.imread(path))
+        images = [plt.imread(path) for path in chosen]
+        aspect = images[0].shape[1] / images[0].shape[0]  # Fetch's pictures hold two projections side by side
+        fig, axes = plt.subplots(1, len(chosen), figsize=(2.7 * aspect * len(chosen), 3.0), squeeze=False)
+        for ax, image in zip(axes[0], images):
+            ax.imshow(image)
             ax.set_axis_off()
         fig.suptitle(f"{os.path.basename(job_dir)}: goals after evaluations (too easy / GOID / too hard)", fontsize=9)
         fig.tight_layout()

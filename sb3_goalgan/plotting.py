@@ -74,19 +74,25 @@ def _label_indices(labels: Sequence[Any] | np.ndarray) -> np.ndarray:
     return idx
 
 
-def _project(points: np.ndarray) -> np.ndarray:
-    """First two coordinates (a zero second coordinate for 1-D goals)."""
+def _project(points: np.ndarray, dims: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """The coordinates ``dims`` of ``points`` (a zero second coordinate for 1-D goals)."""
     points = np.asarray(points, dtype=np.float64)
     points = points.reshape(len(points), -1)
     if points.shape[1] == 1:
         return np.concatenate([points, np.zeros_like(points)], axis=1)
-    return points[:, :2]
+    return points[:, list(dims)]
 
 
 def _grid_step(values: np.ndarray) -> float:
     unique = np.unique(np.round(values, 6))
     diffs = np.diff(unique)
     return float(diffs.min()) if len(diffs) else 1.0
+
+
+def _axis_name(adapter: GoalAdapter, dim: int) -> str:
+    if adapter.axis_names is not None:
+        return adapter.axis_names[dim]
+    return ("x", "y")[dim] if adapter.goal_dim == 2 else f"goal dim {dim}"
 
 
 def plot_goal_space(
@@ -100,8 +106,9 @@ def plot_goal_space(
 ) -> Figure:
     """The Goal GAN goal-space figure: walls / feasible region, coverage map, and current goals by label.
 
-    Goal spaces with more than two dimensions (N-dim point mass, Fetch's x, y, z) are projected on their first
-    two axes; coverage cells that collapse onto the same projected point show their mean success.
+    One panel per projection of the adapter (:attr:`~sb3_goalgan.goals.base.GoalAdapter.plot_projections`): the
+    first two axes for the N-dim point mass and the mazes, x-y (from above) and x-z (from the side) for Fetch's goals
+    in the air. Coverage cells that collapse onto the same projected point show their mean success.
 
     :param adapter: draws the env's walls or feasible region and gives the axis limits
     :param coverage_result: per-goal success on the coverage grid, drawn as a heat map (white 0 -> green 1)
@@ -109,17 +116,47 @@ def plot_goal_space(
     :param labels: one per goal: ``0`` too hard / ``1`` GOID / ``2`` too easy (as
         :func:`sb3_goalgan.goalgan.labels.difficulty_labels`), or the strings ``"too hard"``/``"GOID"``/``"too easy"``
         (GOID criterion, Sec. 4.1); ``None`` draws all goals in one colour
-    :param ax: axis to draw on; ``None`` for a new figure
-    :param title: axis title; ``None`` for a default naming the projection if any
+    :param ax: axis to draw the first projection on; ``None`` for a new figure with every projection
+    :param title: the title (of the figure, if it has several panels); ``None`` for a default naming the projection
     :param out: save the figure there (format from the extension)
-    :return: the figure (``fig.axes[0]`` is the map, ``fig.axes[1]`` the colour bar if any)
+    :return: the figure (``fig.axes[k]`` is the map of projection ``k``, the colour bars follow them)
     """
-    ax = ax if ax is not None else new_axes()
-    adapter.draw(ax)
+    projections = adapter.plot_projections if ax is None else adapter.plot_projections[:1]
+    if ax is None:
+        fig = Figure(figsize=(6.0 * len(projections), 5.0), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = [fig.add_subplot(1, len(projections), k + 1) for k in range(len(projections))]
+    else:
+        axes = [ax]
+    idx = None
+    if goals is not None and len(goals) and labels is not None:
+        idx = _label_indices(labels)
+        if len(idx) != len(goals):
+            raise ValueError(f"got {len(idx)} labels for {len(goals)} goals")
+    for k, (panel, dims) in enumerate(zip(axes, projections)):
+        _goal_space_panel(adapter, panel, dims, coverage_result, goals, idx, legend=k == 0)
+        if len(axes) > 1:
+            panel.set_title(f"{_axis_name(adapter, dims[0])}-{_axis_name(adapter, dims[1])}")
+    if title is None:
+        title = "Goal space"
+        if adapter.goal_dim > 2 and len(axes) == 1:
+            title += f" (projection on dims {projections[0][0]}, {projections[0][1]} of {adapter.goal_dim})"
+    if len(axes) > 1:
+        axes[0].figure.suptitle(title)
+    else:
+        axes[0].set_title(title)
+    if out is not None:
+        axes[0].figure.savefig(out, dpi=120)
+    return axes[0].figure
 
+
+def _goal_space_panel(adapter: GoalAdapter, ax: Axes, dims: tuple[int, int], coverage_result: CoverageResult | None,
+                      goals: np.ndarray | None, idx: np.ndarray | None, legend: bool) -> None:
+    """One projection of :func:`plot_goal_space` (``idx``: the goals' label indices, or None)."""
+    adapter.draw(ax, dims=dims)
     if coverage_result is not None and len(coverage_result.goals):
-        xy = _project(coverage_result.goals)
-        # Average goals that share a projected position (extra dims of the point mass, z of Fetch).
+        xy = _project(coverage_result.goals, dims)
+        # Average goals that share a projected position (extra dims of the point mass, the third axis of Fetch).
         keys, inverse = np.unique(np.round(xy, 6), axis=0, return_inverse=True)
         inverse = inverse.reshape(-1)
         success = np.bincount(inverse, weights=coverage_result.per_goal) / np.bincount(inverse)
@@ -135,29 +172,18 @@ def plot_goal_space(
         cbar.set_label(f"success rate (coverage {coverage_result.coverage:.2f})")
 
     if goals is not None and len(goals):
-        xy = _project(goals)
-        if labels is None:
+        xy = _project(goals, dims)
+        if idx is None:
             ax.scatter(xy[:, 0], xy[:, 1], s=8, color="tab:purple", label="goals", zorder=3)
         else:
-            idx = _label_indices(labels)
-            if len(idx) != len(xy):
-                raise ValueError(f"got {len(idx)} labels for {len(xy)} goals")
             for k in (TOO_EASY, GOID, TOO_HARD):
                 name, color = LABEL_NAMES[k], LABEL_COLORS[k]
                 mask = idx == k
                 ax.scatter(xy[mask, 0], xy[mask, 1], s=8, color=color, label=f"{name} ({mask.sum()})", zorder=3)
-        ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
-
-    if title is None:
-        title = "Goal space"
-        if adapter.goal_dim > 2:
-            title += f" (projection on dims 0, 1 of {adapter.goal_dim})"
-    ax.set_title(title)
-    ax.set_xlabel("goal dim 0" if adapter.goal_dim != 2 else "x")
-    ax.set_ylabel("goal dim 1" if adapter.goal_dim != 2 else "y")
-    if out is not None:
-        ax.figure.savefig(out, dpi=120)
-    return ax.figure
+        if legend:
+            ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+    ax.set_xlabel(_axis_name(adapter, dims[0]))
+    ax.set_ylabel(_axis_name(adapter, dims[1]) if adapter.goal_dim > 1 else "goal dim 1")
 
 
 def plot_curriculum_iteration(

@@ -186,8 +186,14 @@ class GoalAdapter(ABC):
         """Bool array: within ``distance_threshold`` of the goal (last axis is the goal vector)."""
         return np.linalg.norm(np.asarray(achieved_goal) - np.asarray(goal), axis=-1) <= self.distance_threshold
 
-    def draw(self, ax: Any) -> None:  # noqa: B027 - optional hook
-        """Draw the env's walls / feasible region on a matplotlib axis (2-D goal spaces)."""
+    #: The pairs of goal dimensions a goal-space picture shows, one panel each (a 3-D goal space needs two).
+    plot_projections: tuple[tuple[int, int], ...] = ((0, 1),)
+    #: Names of the goal dimensions in pictures (None: ``x``, ``y`` for 2-D goals, else ``goal dim i``).
+    axis_names: tuple[str, ...] | None = None
+
+    def draw(self, ax: Any, dims: tuple[int, int] = (0, 1)) -> None:  # noqa: B027 - optional hook
+        """Draw the env's walls / feasible region on a matplotlib axis, projected on the goal dimensions ``dims``
+        (one of :attr:`plot_projections`)."""
 
     def _check_goal(self, goal: np.ndarray) -> np.ndarray:
         """``goal`` as a flat, finite float64 copy of shape ``(goal_dim,)``; raises ``ValueError`` otherwise."""

@@ -50,8 +50,15 @@ class CoverageResult:
 
 
 def predict_actions(policy: PolicyLike, obs: Any, deterministic: bool = True) -> np.ndarray:
-    """Batch of actions from an SB3 model (``.predict``) or a plain callable ``obs_batch -> actions``."""
+    """Batch of actions from an SB3 model (``.predict``) or a plain callable ``obs_batch -> actions``.
+
+    ``obs`` are the env's own observations: a model trained in ``VecNormalize`` gets them normalised with its
+    training env's statistics first (SB3's ``predict`` does not normalise; its evaluation envs do).
+    """
     if hasattr(policy, "predict"):
+        vec_normalize = policy.get_vec_normalize_env() if hasattr(policy, "get_vec_normalize_env") else None
+        if vec_normalize is not None:
+            obs = vec_normalize.normalize_obs(obs)
         actions, _ = policy.predict(obs, deterministic=deterministic)
     elif callable(policy):
         actions = policy(obs)

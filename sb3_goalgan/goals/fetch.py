@@ -58,6 +58,10 @@ class FetchAdapter(GoalAdapter):
         ):
             raise ValueError(f"FetchAdapter: grid_points must be an int >= 1, got {grid_points!r}")
         self.grid_points = int(grid_points) if grid_points is not None else (5 if n_varying >= 3 else 10)
+        # Pictures: the table seen from above (x-y) and, where goals leave the table (PickAndPlace, Reach), from the
+        # side (x-z), so that goals in the air are told apart from those below them.
+        self.plot_projections = ((0, 1), (0, 2)) if self._varying[2] else ((0, 1),)
+        self.axis_names = ("x", "y", "z")
 
     def reset_to_goal(
         self, env: gym.Env, goal: np.ndarray, seed: int | None = None, options: dict[str, Any] | None = None
@@ -86,11 +90,13 @@ class FetchAdapter(GoalAdapter):
     def sample_feasible(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return self.sample_uniform(rng, n)
 
-    def draw(self, ax: Any) -> None:
-        """The goal box projected on (x, y)."""
+    def draw(self, ax: Any, dims: tuple[int, int] = (0, 1)) -> None:
+        """The goal box projected on the goal dimensions ``dims`` ((0, 1): x-y, seen from above; (0, 2): x-z, from
+        the side, the table's height at the box's bottom)."""
         from matplotlib.patches import Rectangle
 
-        (x0, y0), (x1, y1) = self.goal_low[:2], self.goal_high[:2]
+        i, j = dims
+        x0, y0, x1, y1 = self.goal_low[i], self.goal_low[j], self.goal_high[i], self.goal_high[j]
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="0.9", edgecolor="0.3", zorder=0))
         pad = 0.05
         ax.set_xlim(x0 - pad, x1 + pad)

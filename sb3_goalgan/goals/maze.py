@@ -212,7 +212,7 @@ class MazeAdapter(GoalAdapter):
         raise ValueError(f"{type(unwrapped).__name__}: unknown maze agent (expected point_env or ant_env)")
 
     # --- plotting ------------------------------------------------------------------------------------------------
-    def draw(self, ax: Any) -> None:
+    def draw(self, ax: Any, dims: tuple[int, int] = (0, 1)) -> None:
         from matplotlib.patches import Rectangle
 
         s = self.scaling

@@ -84,7 +84,7 @@ class PointMassAdapter(GoalAdapter):
         n = _check_n(n, "PointMassAdapter.sample_feasible")
         return rng.uniform(self.feasible_low, self.feasible_high, size=(n, self.n_dims)).astype(np.float32)
 
-    def draw(self, ax: Any) -> None:
+    def draw(self, ax: Any, dims: tuple[int, int] = (0, 1)) -> None:
         """The feasible slab projected on the first two dimensions, inside the goal box."""
         from matplotlib.patches import Rectangle
 

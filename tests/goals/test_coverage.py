@@ -129,3 +129,38 @@ def test_sb3_model_and_callback(tmp_path) -> None:
     result2 = callback2.evaluate()
     assert len(read_rows(log_path)) == 4
     assert model.logger.name_to_value["eval/coverage"] == pytest.approx(result2.coverage)
+
+
+def test_a_model_trained_in_vecnormalize_gets_normalised_observations():
+    """SB3's predict does not normalise: coverage (and the curriculum's rollouts) give a model trained in
+    VecNormalize the env's observations normalised with its training statistics, as its eval envs would."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_goalgan.goals.coverage import predict_actions
+
+    venv = VecNormalize(make_vec_env("sb3_goalgan/PointMass2D-v0", n_envs=1, seed=0))
+    venv.reset()
+    for _ in range(20):
+        venv.step(np.ones((1, 2), dtype=np.float32))
+    seen = []
+
+    class Model:
+        def get_vec_normalize_env(self):
+            return venv
+
+        def predict(self, obs, deterministic=True):
+            seen.append(obs)
+            return np.zeros((len(obs["observation"]), 2)), None
+
+    obs = {key: np.full((3, 2), 2.0, dtype=np.float32) for key in ("observation", "achieved_goal", "desired_goal")}
+    predict_actions(Model(), obs)
+    for key, value in seen[0].items():
+        rms = venv.obs_rms[key]
+        np.testing.assert_allclose(value, np.clip((obs[key] - rms.mean) / np.sqrt(rms.var + venv.epsilon), -10, 10),
+                                   rtol=1e-5)
+        assert not np.allclose(value, obs[key])
+    seen.clear()  # a model without VecNormalize gets the observations as they are
+    plain = type("Plain", (), {"predict": Model.predict})()
+    predict_actions(plain, obs)
+    assert seen[0] is obs

@@ -76,3 +76,34 @@ def test_plot_curves_rows_and_errors() -> None:
         plot_curves(rows, env="other")
     with pytest.raises(ValueError, match="missing"):
         plot_curves(rows, metric="success_rate")
+
+
+def test_fetch_goal_space_has_an_x_y_and_an_x_z_panel(tmp_path) -> None:
+    """PickAndPlace's goals in the air: seen from above (x-y) and from the side (x-z), too easy / GOID / too hard
+    in both; Push's flat goal space keeps its one x-y panel."""
+    adapter = make_adapter(gym.make("FetchPickAndPlace-v4"))
+    assert adapter.plot_projections == ((0, 1), (0, 2))
+    rng = np.random.default_rng(0)
+    goals = adapter.sample_uniform(rng, 30)
+    labels = np.array([0] * 10 + [1] * 12 + [2] * 8)
+    fig = plot_goal_space(adapter, _fake_result(adapter), goals, labels=labels, title="pnp", out=tmp_path / "g.png")
+    xy, xz = fig.axes[:2]
+    assert (xy.get_xlabel(), xy.get_ylabel(), xz.get_xlabel(), xz.get_ylabel()) == ("x", "y", "x", "z")
+    assert (xy.get_title(), xz.get_title(), fig.get_suptitle()) == ("x-y", "x-z", "pnp")
+    low, high = adapter.goal_low, adapter.goal_high
+    assert xz.get_ylim()[0] < low[2] < high[2] < xz.get_ylim()[1]  # the box's height, table to 0.45 m above it
+    assert xy.get_ylim()[0] < low[1] < high[1] < xy.get_ylim()[1]
+    for panel, dim in ((xy, 1), (xz, 2)):
+        scatters = [c for c in panel.collections if c.get_offsets().shape[0] and c.get_label().split(" (")[0]
+                    in ("too easy", "GOID", "too hard")]
+        by_label = {c.get_label(): c.get_offsets() for c in scatters}
+        np.testing.assert_allclose(by_label["GOID (12)"], goals[labels == 1][:, [0, dim]])
+        np.testing.assert_allclose(by_label["too hard (10)"], goals[labels == 0][:, [0, dim]])
+        np.testing.assert_allclose(by_label["too easy (8)"], goals[labels == 2][:, [0, dim]])
+    assert xy.get_legend() is not None and xz.get_legend() is None  # one legend for both
+    assert (tmp_path / "g.png").stat().st_size > 0
+
+    push = make_adapter(gym.make("FetchPush-v4"))
+    fig = plot_goal_space(push, goals=push.sample_uniform(rng, 5))
+    assert push.plot_projections == ((0, 1),) and len(fig.axes) == 1
+    assert (fig.axes[0].get_xlabel(), fig.axes[0].get_ylabel()) == ("x", "y")
