@@ -66,6 +66,10 @@ class Demonstrations:
         """Index of each episode's first observation in the flat observation arrays."""
         return np.concatenate([[0], np.cumsum(self.episode_lengths + 1)[:-1]]).astype(np.int64)
 
+    def final_achieved_goals(self) -> np.ndarray:
+        """The achieved goal at the end of each episode (where the expert got to), shape ``(n_episodes, goal_dim)``."""
+        return self.achieved_goal[self.obs_starts + self.episode_lengths].copy()
+
     def transition_indices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For every transition: (index of its observation, its episode, its step within the episode)."""
         episode = np.repeat(np.arange(self.n_episodes), self.episode_lengths)

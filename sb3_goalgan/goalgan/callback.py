@@ -30,7 +30,9 @@ The methods (``method``), the paper's first:
 - ``oracle``: rejection sampling: uniform feasible goals kept when their estimated success is GOID,
   with the env steps of that estimation counted;
 - ``mega``: a modern baseline, MEGA (Pitis et al., ICML 2020): the achieved goals of lowest estimated density that
-  the learner's critic rates reachable (:class:`~sb3_goalgan.goalgan.samplers.MegaSampler`).
+  the learner's critic rates reachable (:class:`~sb3_goalgan.goalgan.samplers.MegaSampler`);
+- ``env_goals``: no curriculum, the env's own goal distribution (an empty goal set, which the wrapper passes
+  through), with coverage measured as for the others.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ from sb3_goalgan.goalgan.samplers import GoalSampler, make_sampler, registered_m
 from sb3_goalgan.goalgan.success_model import KernelSuccessModel
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.base import check_goals, make_registered_env
-from sb3_goalgan.goals.coverage import evaluate_coverage
+from sb3_goalgan.goals.coverage import evaluate_coverage, predict_actions
 
 #: The registered goal-sampling methods (:mod:`sb3_goalgan.goalgan.samplers`), the paper's first.
 METHODS = registered_methods()
@@ -237,7 +239,8 @@ class GoalGANCallback(BaseCallback):
         self.context = CurriculumContext(rng=np.random.default_rng(seed), seed=seed, n_goals=0, r_min=r_min,
                                          r_max=r_max, gan_kwargs={}, verbose=verbose, record=self._record,
                                          rollout_success=self._rollout_success, achieved_goals=self._achieved_goals,
-                                         goal_values=self.goal_values, check_gan_losses=self._check_gan_losses)
+                                         goal_values=self.goal_values, demo_goals=self._demo_goals,
+                                         check_gan_losses=self._check_gan_losses)
         #: The preset the settings came from (the learner family's once attached, with ``preset="auto"``).
         self.preset_name: str | None = None if self.preset == AUTO else self.preset
         self._configure(self.preset_name)
@@ -466,7 +469,10 @@ class GoalGANCallback(BaseCallback):
             self.outer_iteration()
 
     def _active_guards(self) -> list[Guard]:
-        """The guards that act with this method (stall and frontier only with the GAN-based ones)."""
+        """The guards that act with this method (stall and frontier only with the GAN-based ones; none with a method
+        that sets no goals)."""
+        if not self.sampler.sets_goals:
+            return []
         return [g for g in self.guards if self.sampler.follows_frontier or not g.frontier_only]
 
     def outer_iteration(self) -> None:
@@ -581,13 +587,19 @@ class GoalGANCallback(BaseCallback):
             done = False
             while not done:
                 achieved.append(np.array(obs["achieved_goal"], dtype=np.float32))
-                action, _ = self.model.predict(obs, deterministic=False)
+                action = predict_actions(self.model, obs, deterministic=False)
                 obs, _, terminated, truncated, _ = env.step(action)
                 self.curriculum_env_steps += 1
                 done = terminated or truncated
             achieved.append(np.array(obs["achieved_goal"], dtype=np.float32))
         env.pop_episode_records()
         return np.stack(achieved)
+
+    def _demo_goals(self) -> np.ndarray | None:
+        """The final achieved goal of each demonstration episode of the learner (``model.demonstrations``, a
+        goalGAIL learner's :class:`~sb3_goalgan.demos.Demonstrations`), or None without demonstrations."""
+        demonstrations = getattr(self.model, "demonstrations", None)
+        return None if demonstrations is None else demonstrations.final_achieved_goals()
 
     def goal_values(self, goals: np.ndarray) -> np.ndarray | None:
         """The learner's critic value of pursuing each goal from a start state of the label env (a reset, no env
@@ -601,7 +613,8 @@ class GoalGANCallback(BaseCallback):
         assert self.goals is not None
         self.goals = self._finite_goals(self.goals)
         self._log_infeasible(self.goals)
-        self.training_env.env_method("set_goals", self.goals)
+        # A method that sets no goals (env_goals) leaves every episode the env's own goal: the wrapper's pass-through.
+        self.training_env.env_method("set_goals", self.goals if self.sampler.sets_goals else None)
 
     def _log_infeasible(self, goals: np.ndarray) -> None:
         """Log ``curriculum/infeasible_fraction``: the share of the pushed goals outside the feasible set (inside a

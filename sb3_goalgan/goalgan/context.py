@@ -70,6 +70,9 @@ class CurriculumContext:
     #: ``goal_values(goals)``: the learner's critic value of pursuing each goal from a start state (None without a
     #: critic).
     goal_values: Callable[[np.ndarray], np.ndarray | None] = _unset
+    #: ``demo_goals()``: the final achieved goal of every demonstration episode the learner trains on, shape
+    #: ``(n_episodes, goal_dim)`` (None for a learner without demonstrations).
+    demo_goals: Callable[[], np.ndarray | None] = _unset
     #: ``check_gan_losses(losses, stage)``: warn once and log when the GAN's losses are not finite.
     check_gan_losses: Callable[[dict[str, float], str], None] = _unset
 

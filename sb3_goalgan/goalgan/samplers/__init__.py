@@ -2,7 +2,8 @@
 
 Importing this package registers the paper's methods (Florensa et al. 2018, Sec. 5); :func:`registered_methods`
 lists them in the paper's order (``goalgan``, ``fit_all``, ``uniform``, ``uniform_feasible``, ``uniform_l2``,
-``oracle``), then any registered later: ``mega``, the modern baseline MEGA (Pitis et al., ICML 2020).
+``oracle``), then the others as registered: ``env_goals`` (the env's own goal distribution, no curriculum) and
+``mega``, the modern baseline MEGA (Pitis et al., ICML 2020).
 """
 
 from sb3_goalgan.goalgan.samplers.base import (
@@ -13,6 +14,7 @@ from sb3_goalgan.goalgan.samplers.base import (
     sampler_class,
     switch_method,
 )
+from sb3_goalgan.goalgan.samplers.env_goals import EnvGoalsSampler
 from sb3_goalgan.goalgan.samplers.fit_all import FitAllSampler
 from sb3_goalgan.goalgan.samplers.goalgan import GoalGANSampler
 from sb3_goalgan.goalgan.samplers.mega import MegaSampler
@@ -31,6 +33,7 @@ def registered_methods() -> tuple[str, ...]:
 
 __all__ = [
     "SAMPLERS",
+    "EnvGoalsSampler",
     "FitAllSampler",
     "GoalGANSampler",
     "GoalSampler",

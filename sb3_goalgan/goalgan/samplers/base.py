@@ -40,6 +40,9 @@ class GoalSampler(Part):
     #: Whether the stall and frontier guards may replace this method's goals: only for the methods that follow
     #: the policy's frontier (the GAN ones), not for fixed baselines.
     follows_frontier: ClassVar[bool] = False
+    #: Whether the method pushes goal sets at all: False leaves every episode the env's own goal (``env_goals``), and
+    #: no guard adds goals to it.
+    sets_goals: ClassVar[bool] = True
     #: How noisy goals past the goal box are brought back (the GAN samplers take it as an argument).
     out_of_bounds: str = "clip"
     #: De-duplication distance of the GOID goal buffer (the GAN samplers take it as an argument).
@@ -67,7 +70,8 @@ class GoalSampler(Part):
         return {"d_loss": np.nan, "g_loss": np.nan}
 
     def sample(self, n: int) -> np.ndarray:
-        """``n`` goals for the next set, in env units, shape ``(n, goal_dim)`` (or fewer for rejection samplers)."""
+        """``n`` goals for the next set, in env units, shape ``(n, goal_dim)`` (or fewer for rejection samplers; none
+        for a method that sets no goals, :attr:`sets_goals`)."""
         raise NotImplementedError
 
     def candidates(self, n: int, noise_std: float) -> np.ndarray:

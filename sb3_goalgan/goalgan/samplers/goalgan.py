@@ -9,6 +9,8 @@ from sb3_goalgan.goalgan.labels import GOID
 from sb3_goalgan.goalgan.samplers.base import GoalSampler, check_out_of_bounds, register_sampler
 
 GOAL_NOISE_SCALES = ("bounds", "spread")
+#: Where the initial goals may come from besides the untrained policy's achieved goals (``seed_goals``).
+SEED_GOALS = (None, "demos")
 
 
 @register_sampler
@@ -39,6 +41,14 @@ class GoalGANSampler(GoalSampler):
         narrowing GAN, which can starve the curriculum of goals past the frontier
     :param out_of_bounds: how noisy goals past the goal box are brought back: ``"clip"`` (the original code's: onto
         the box's faces, where in a maze they sit on a wall) or ``"reflect"`` (mirrored back inside)
+    :param seed_goals: what else starts the curriculum besides the goals the untrained policy reaches (Sec. 4.3):
+        None (the paper: nothing) or ``"demos"``, the final achieved goals of the learner's demonstrations (a
+        goalGAIL learner's, ``model.demonstrations``; brought into the goal box), added to the goal buffer as GOID
+        goals and to the GAN's first fit, repeated to as many as the untrained policy's achieved goals there, so that
+        they are half of what the GAN starts from. Where the untrained policy reaches one small region only (Fetch
+        PickAndPlace: the object where it lies, never in the air), the GAN otherwise starts from that region alone,
+        while the demonstrations show goals the policy can learn to reach with their help. Logged as
+        ``curriculum/seed_goals`` (how many demonstration goals)
     """
 
     name = "goalgan"
@@ -55,6 +65,7 @@ class GoalGANSampler(GoalSampler):
         goal_noise_std: float = 0.1,
         goal_noise_scale: str = "bounds",
         out_of_bounds: str = "clip",
+        seed_goals: str | None = None,
     ):
         super().__init__()
         owner = f"method {self.name!r}"
@@ -72,6 +83,8 @@ class GoalGANSampler(GoalSampler):
         if goal_noise_scale not in GOAL_NOISE_SCALES:
             raise ValueError(f"unknown goal_noise_scale {goal_noise_scale!r}; choose one of {GOAL_NOISE_SCALES}")
         check_out_of_bounds(out_of_bounds)
+        if seed_goals not in SEED_GOALS:
+            raise ValueError(f"{owner}: unknown seed_goals {seed_goals!r}; choose one of {SEED_GOALS}")
         self.gan_iterations = int(gan_iterations)
         self.init_gan_iterations = int(init_gan_iterations)
         self.init_episodes = int(init_episodes)
@@ -80,6 +93,7 @@ class GoalGANSampler(GoalSampler):
         self.goal_noise_std = float(goal_noise_std)
         self.goal_noise_scale = goal_noise_scale
         self.out_of_bounds = out_of_bounds
+        self.seed_goals = seed_goals
 
     def setup(self) -> None:
         ctx = self.context
@@ -91,6 +105,17 @@ class GoalGANSampler(GoalSampler):
         ctx = self.context
         assert ctx.gan is not None
         achieved = ctx.achieved_goals(self.init_episodes)
+        if self.seed_goals == "demos":
+            assert ctx.buffer is not None
+            demo = ctx.demo_goals()
+            if demo is None or len(demo) == 0:
+                raise ValueError(f"method {self.name!r} with seed_goals='demos' needs a learner with demonstrations "
+                                 f"(a goalGAIL learner); {type(ctx.model).__name__} has none")
+            demo = self.into_box(np.asarray(demo, dtype=np.float32))
+            ctx.buffer.add(demo)
+            ctx.record("curriculum/seed_goals", len(demo))
+            repeats = max(1, -(-len(achieved) // len(demo)))  # ceil: as many demonstration goals as achieved ones
+            achieved = np.concatenate([achieved, np.tile(demo, (repeats, 1))[: max(len(achieved), len(demo))]])
         ctx.check_gan_losses(ctx.gan.pretrain(achieved, self.init_gan_iterations), "pretraining")
 
     def positives(self, labels: np.ndarray) -> np.ndarray:
