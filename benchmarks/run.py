@@ -167,18 +167,25 @@ def run_curriculum_job(job: Job, paths: dict[str, str], verbose: int) -> dict[st
     from sb3_goalgan.experiments.config import zoo_command
     from sb3_goalgan.experiments.curriculum import run_curriculum, run_kwargs_from_entry
 
-    entry = _entry(job)
+    entry, options = _entry(job), job.options
     kwargs = run_kwargs_from_entry(entry, job.spec.algo)
     on_eval = None
-    if job.method in job.options.get("pictures", ()):
+    if job.method in options.get("pictures", ()):
         on_eval = functools.partial(_goal_space_picture, folder=paths["pictures"])
+    demos = demo_info = None
+    if "demos" in options:  # a learner that trains on demonstrations (goalGAIL): the job's own, as goalGAIL jobs'
+        from sb3_goalgan.experiments.goalgail import make_demos
+
+        demos, demo_info = make_demos(options["demos"], int(options["n_demos"]), job.seed, job.env)
     run = run_curriculum(job.env, seed=job.seed, total_env_steps=job.budget,
-                         eval_every=job.eval_every or job.spec.eval_every, csv_path=paths["csv"],
+                         eval_every=job.eval_every or job.spec.eval_every, demonstrations=demos,
+                         n_success_episodes=int(options.get("success_episodes", 0)), csv_path=paths["csv"],
                          checkpoint_dir=paths["checkpoint"], keep_checkpoint=True, on_eval=on_eval, verbose=verbose,
                          **kwargs)
     return {"suite": job.suite, "tag": job.tag, "env": job.env, "method": job.method, "seed": job.seed,
             "learner": kwargs["learner"], "reward_type": kwargs["reward_type"],
             "callback_kwargs": kwargs["callback_kwargs"], "learner_kwargs": kwargs["learner_kwargs"], **run.summary(),
+            **({"demos": demo_info} if demo_info is not None else {}),
             "zoo_command": zoo_command(job.spec.algo, entry, job.seed, job.budget)}
 
 

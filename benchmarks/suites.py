@@ -43,7 +43,8 @@ class Suite:
     :param method_overrides: per method, more overrides (e.g. the oracle's rollouts)
     :param options: kind-specific settings (``goalgail``: demos kind and count, eval episodes, train envs;
         ``curriculum``: ``pictures``, the methods whose jobs draw the goal space after every evaluation into
-        ``results/<area>/goal_space/<job>/``)
+        ``results/<area>/goal_space/<job>/``; ``success_episodes``, episodes of the env's own success rate measured
+        beside coverage at every evaluation; ``demos`` / ``n_demos`` for a learner that trains on demonstrations)
     :param description: one line for ``--list``
     """
 
@@ -68,7 +69,8 @@ class Suite:
 
 
 POINT_MASS = tuple(f"sb3_goalgan/PointMass{n}D-v0" for n in range(2, 7))
-_GOALGAN = tuple(m for m in CURRICULUM_METHODS if m != "mega")
+# The paper's methods (mega and env_goals, registered later, are named by the suites that run them).
+_GOALGAN = tuple(m for m in CURRICULUM_METHODS if m not in ("mega", "env_goals"))
 # The oracle estimates the success of its candidate goals with rollouts (counted as env steps) even where the
 # other methods label from training episodes alone: 2 per goal, at most 2 batches on the mazes, 1 per goal (5 batches)
 # on the point mass.
@@ -97,6 +99,12 @@ FRONTIER = {"curriculum": dict(n_goals=200, guards=[*PREDICTOR["curriculum"]["gu
 MEDIUM_PRESET = {"curriculum": dict(n_goals=20, guards=PREDICTOR["curriculum"]["guards"], method="goalgan")}
 _SAC_METHODS = ("goalgan", "uniform", "uniform_feasible", "mega")
 _PICTURES = {"pictures": ("goalgan",)}
+# FetchPickAndPlace with goals in the air: coverage of the Fetch adapter's 125-goal grid over the 3-D goal box (the
+# CSV's metric) and, at every evaluation after training starts, the env's own success rate (100 deterministic
+# episodes towards the env's own goals: each row's "success_rate" in the job's JSON, its "success_curve"), beside
+# the Goal GAN jobs' goal-space pictures (x-y and x-z).
+_FETCH_CURRICULUM = {"success_episodes": 100, **_PICTURES}
+_PNP_METHODS = ("goalgan", "uniform", "mega", "env_goals")
 
 SUITES: dict[str, Suite] = {s.name: s for s in (
     # -- Goal GAN (Florensa et al. 2018): coverage ------------------------------------------------------------------
@@ -147,6 +155,19 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           ("sb3_goalgan/PointMass4D-v0", "sb3_goalgan/PointMass6D-v0"), ("goalgan", "uniform"), seeds=(0,),
           steps=100_000, eval_every=10_000,
           description="N-dim point mass (N = 4, 6), SAC + HER (-1 / 0): Goal GAN vs uniform"),
+    # Manipulation: the curriculum around TQC + HER (zoo_configs/goalgan_tqc.yml); env_goals is the learner without a
+    # curriculum, on the env's own goal distribution.
+    Suite("pnp_curriculum", "curriculum", "goalgan", "goalgan_tqc.yml", "tqc", ("FetchPickAndPlace-v4",),
+          _PNP_METHODS, steps=300_000, eval_every=20_000, options=_FETCH_CURRICULUM,
+          description="FetchPickAndPlace (goals in the air), TQC + HER: coverage and the env's success rate, "
+                      "Goal GAN vs uniform, MEGA, the env's own goals"),
+    # Both methods together: goalGAIL on TQC with 20 scripted-expert demos (zoo_configs/goalgan_goalgail_tqc.yml), with
+    # the Goal GAN curriculum vs alone (env_goals). The curriculum seeded with the demos' final achieved goals:
+    # --tag seed-demos --overrides '{"curriculum": {"method": {"name": "goalgan", "seed_goals": "demos"}}}'.
+    Suite("pnp_goalgail_curriculum", "curriculum", "goalgan", "goalgan_goalgail_tqc.yml", "goalgail_tqc",
+          ("FetchPickAndPlace-v4",), ("goalgan", "env_goals"), steps=300_000, eval_every=20_000,
+          options=dict(_FETCH_CURRICULUM, demos="expert", n_demos=20),
+          description="goalGAIL on TQC, 20 scripted-expert demos, FetchPickAndPlace: with Goal GAN vs alone"),
     # -- goalGAIL (Ding et al. 2019): success rate ------------------------------------------------------------------
     Suite("expert", "goalgail", "goalgail", "goalgail.yml", "goalgail", ("FetchPickAndPlace-v4", "FetchPush-v4"),
           ("goalgail", "her", "gail", "her_bc", "goalgail_sag", "goalgail_const", "goalgail_nodisc",

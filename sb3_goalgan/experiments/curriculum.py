@@ -15,18 +15,21 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from sb3_goalgan.demos.dataset import Demonstrations
 from sb3_goalgan.experiments import build
 from sb3_goalgan.experiments.config import ZooEntry
-from sb3_goalgan.experiments.evaluation import CoverageEvaluator
+from sb3_goalgan.experiments.evaluation import CoverageEvaluator, evaluate_success
 from sb3_goalgan.experiments.loop import LoopResult, fixed_chunks, run_resumable
 from sb3_goalgan.goalgan.callback import GoalGANCallback
 from sb3_goalgan.goalgan.samplers import sampler_class, switch_method
 from sb3_goalgan.goalgan.wrapper import GoalCurriculumWrapper
 from sb3_goalgan.goals.coverage import CoverageResult
 
-LEARNERS = ("trpo", "ppo", "sac_her")
+LEARNERS = ("trpo", "ppo", "sac_her", "tqc_her", "goalgail_tqc")
+#: Learners of :func:`make_learner` that train on demonstrations (a job gives them its own: ``demonstrations``).
+DEMO_LEARNERS = ("goalgail_tqc",)
 
 
 def is_maze(env_id: str) -> bool:
@@ -76,7 +79,9 @@ def make_curriculum_env(
 
 
 def make_learner(learner: str, env: VecEnv, seed: int | None, defaults: bool = True, **kwargs: Any) -> BaseAlgorithm:
-    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, or SAC + HER.
+    """The learners of the benchmarks: sb3-contrib TRPO (the paper's), PPO, SAC + HER, sb3-contrib TQC + HER (what
+    rl-zoo3 trains on Fetch), or goalGAIL on TQC (:class:`~sb3_goalgan.goalgail.GoalGAILTQC`, which needs
+    ``demonstrations``).
 
     :param kwargs: constructor kwargs (``policy`` included, default ``MultiInputPolicy``; a ``replay_buffer_class``
         named as in a zoo YAML is resolved), over the defaults below
@@ -96,24 +101,32 @@ def make_learner(learner: str, env: VecEnv, seed: int | None, defaults: bool = T
         from stable_baselines3 import PPO as cls
 
         default = dict(n_steps=2048 // env.num_envs, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]))
-    elif learner == "sac_her":
-        from stable_baselines3 import SAC as cls
-        from stable_baselines3 import HerReplayBuffer
+    elif learner in ("sac_her", "tqc_her"):
+        from sb3_contrib import TQC
+        from stable_baselines3 import SAC, HerReplayBuffer
 
-        kwargs.setdefault("replay_buffer_class", HerReplayBuffer)  # what makes the learner "SAC + HER"
+        cls = SAC if learner == "sac_her" else TQC
+        kwargs.setdefault("replay_buffer_class", HerReplayBuffer)  # what makes the learner "SAC / TQC + HER"
         default = dict(
             replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
             learning_starts=max(1000, 2 * env.num_envs * 300),
             batch_size=256,
             policy_kwargs=dict(net_arch=[256, 256]),
         )
+    elif learner == "goalgail_tqc":
+        from sb3_goalgan.goalgail import GoalGAILTQC as cls
+
+        default = dict(batch_size=256, policy_kwargs=dict(net_arch=[256, 256]))
     else:
         raise ValueError(f"unknown learner {learner!r}; choose one of {LEARNERS}")
     return cls(policy, env, seed=seed, **({**default, **kwargs} if defaults else kwargs))
 
 
 #: zoo ``--algo`` -> learner of :func:`make_learner`.
-ZOO_LEARNERS = {"trpo": "trpo", "ppo": "ppo", "sac": "sac_her"}
+ZOO_LEARNERS = {"trpo": "trpo", "ppo": "ppo", "sac": "sac_her", "tqc": "tqc_her", "goalgail_tqc": "goalgail_tqc"}
+#: zoo ``--algo`` -> the replay buffer class its entries name (by the name a zoo YAML uses); None: no replay buffer.
+_ZOO_BUFFERS = {"trpo": None, "ppo": None, "sac": "HerReplayBuffer", "tqc": "HerReplayBuffer",
+                "goalgail_tqc": "DemoHerReplayBuffer"}
 
 
 def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
@@ -122,23 +135,26 @@ def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
     ``entry``: the parts of :func:`~sb3_goalgan.experiments.build.job_parts`, the builder the launcher uses.
 
     :param entry: a zoo config entry with a ``GoalCurriculumWrapper`` and a ``GoalGANCallback``
-    :param algo: the zoo ``--algo`` (``trpo``, ``ppo``, or ``sac`` with the entry's ``HerReplayBuffer``)
+    :param algo: the zoo ``--algo`` (``trpo``, ``ppo``, ``sac`` or ``tqc`` with the entry's ``HerReplayBuffer``,
+        ``goalgail_tqc`` with its ``DemoHerReplayBuffer``)
     """
     if algo not in ZOO_LEARNERS:
         raise ValueError(f"curriculum jobs run on {sorted(ZOO_LEARNERS)}, not {algo!r}")
     parts = build.job_parts(entry, algo)
     where = f"{entry.conf}, entry {entry.env_id!r}"
     learner_kwargs = parts.constructor_kwargs()
-    # The learner's identity, fixed by make_learner: a "MultiInputPolicy" and, for sac, SAC + HER.
+    # The learner's identity, fixed by make_learner: a "MultiInputPolicy" and, for sac / tqc, HER.
     policy = learner_kwargs.pop("policy", "MultiInputPolicy")
     if policy != "MultiInputPolicy":
         raise ValueError(f"{where}: a curriculum job's learner takes policy MultiInputPolicy, not {policy!r}")
-    from stable_baselines3 import HerReplayBuffer
-
-    buffer = learner_kwargs.pop("replay_buffer_class", HerReplayBuffer if algo == "sac" else None)
-    if buffer is not (HerReplayBuffer if algo == "sac" else None):
+    wanted = _ZOO_BUFFERS[algo]
+    expected = None if wanted is None else build.buffer_class(wanted)
+    buffer = learner_kwargs.pop("replay_buffer_class", expected)
+    if buffer is not expected:
         raise ValueError(f"{where}: the {algo} learner of a curriculum job takes "
-                         f"{'HerReplayBuffer' if algo == 'sac' else 'no replay_buffer_class'}, not {buffer!r}")
+                         f"{wanted or 'no replay_buffer_class'}, not {buffer!r}")
+    if parts.noise is not None:
+        raise ValueError(f"{where}: curriculum jobs take no action noise (noise_type {parts.noise[0]!r})")
     wrapper = parts.wrapper_kwargs(build.CURRICULUM_WRAPPER)
     callback_kwargs = parts.callback_kwargs(build.CURRICULUM_CALLBACK)
     if wrapper is None or callback_kwargs is None:
@@ -160,6 +176,7 @@ def run_kwargs_from_entry(entry: ZooEntry, algo: str) -> dict[str, Any]:
         callback_kwargs=callback_kwargs, env_kwargs=parts.env_kwargs, adapter_kwargs=adapter_kwargs,
         reward_type=wrapper.pop("reward_type", "env"), wrapper_kwargs=wrapper,
         n_eval_rollouts=int(coverage.get("n_rollouts", 1)), n_envs=parts.n_envs,
+        normalize_kwargs=parts.normalize_kwargs,
     )
 
 
@@ -184,8 +201,12 @@ class CurriculumRun:
         return self.curriculum_env_steps / total if total else 0.0
 
     def summary(self) -> dict[str, Any]:
+        # The env's own success rate, where the run measured it (``n_success_episodes``): after every training chunk.
+        success = [[row["env_steps"], row["success_rate"]] for row in self.rows if "success_rate" in row]
+        own_goals = {"final_success_rate": success[-1][1], "success_curve": success} if success else {}
         return {
             "final_coverage": self.rows[-1]["coverage"] if self.rows else None,
+            **own_goals,
             "env_steps": self.rows[-1]["env_steps"] if self.rows else 0,
             "learner_env_steps": self.learner_env_steps,
             "curriculum_env_steps": self.curriculum_env_steps,
@@ -224,6 +245,9 @@ def run_curriculum(
     reward_type: str = "env",
     wrapper_kwargs: dict[str, Any] | None = None,
     learner_defaults: bool = True,
+    normalize_kwargs: dict[str, Any] | None = None,
+    demonstrations: Demonstrations | None = None,
+    n_success_episodes: int = 0,
     csv_path: str | None = None,
     checkpoint_dir: str | None = None,
     keep_checkpoint: bool = False,
@@ -237,6 +261,14 @@ def run_curriculum(
     :param wrapper_kwargs: the training envs' other :class:`GoalCurriculumWrapper` kwargs
     :param learner_defaults: fill in :func:`make_learner`'s defaults of the learner and :func:`default_env_kwargs`;
         False for the complete parts of a zoo entry (:func:`run_kwargs_from_entry`)
+    :param normalize_kwargs: ``VecNormalize`` kwargs of the training envs (a zoo entry's ``normalize``), or None;
+        coverage and the curriculum's rollouts normalise the policy's observations with its statistics
+    :param demonstrations: the demonstrations of a learner of :data:`DEMO_LEARNERS` (replacing the entry's
+        ``.npz`` path); refused for the others
+    :param n_success_episodes: if > 0, also measure the env's own success rate at every evaluation: the
+        deterministic policy's ``info["is_success"]`` at the end of that many episodes towards the env's own goals
+        (its goal distribution and horizon, no curriculum wrapper: what a goal-reaching benchmark reports), kept in
+        each row as ``success_rate`` (the CSV keeps its columns; :meth:`CurriculumRun.summary` lists them)
     :param csv_path: this CSV (``method,env,seed,env_steps,coverage``) is rewritten with every row so far after
         each evaluation
     :param checkpoint_dir: if set, the run is saved there after each evaluation and a call with the same
@@ -249,10 +281,29 @@ def run_curriculum(
     th.manual_seed(seed)
     env = make_curriculum_env(env_id, n_envs, seed, env_kwargs, adapter_kwargs, reward_type=reward_type,
                               wrapper_kwargs=wrapper_kwargs, env_defaults=learner_defaults)
+    if normalize_kwargs is not None:
+        env = VecNormalize(env, **normalize_kwargs)
     # The inner env of a curriculum copy: same env and adapter, no curriculum bookkeeping.
     eval_env = make_curriculum_env(env_id, 1, seed + 10_000, env_kwargs, adapter_kwargs,
                                    env_defaults=learner_defaults).envs[0].env
-    model = make_learner(learner, env, seed, defaults=learner_defaults, **(learner_kwargs or {}))
+    learner_kwargs = dict(learner_kwargs or {})
+    if learner in DEMO_LEARNERS:
+        if demonstrations is None:
+            raise ValueError(f"learner {learner!r} trains on demonstrations: pass demonstrations")
+        buffer_kwargs = dict(learner_kwargs.get("replay_buffer_kwargs") or {})
+        buffer_kwargs["demonstrations"] = demonstrations  # the job's own, not the entry's .npz path
+        learner_kwargs["replay_buffer_kwargs"] = buffer_kwargs
+    elif demonstrations is not None:
+        raise ValueError(f"learner {learner!r} takes no demonstrations (those of {DEMO_LEARNERS} do)")
+    model = make_learner(learner, env, seed, defaults=learner_defaults, **learner_kwargs)
+    success_env = None
+    if n_success_episodes > 0:
+        success_env = make_vec_env(env_id, n_envs=min(10, n_success_episodes), seed=seed + 20_000,
+                                   env_kwargs={**(default_env_kwargs(env_id) if learner_defaults else {}),
+                                               **(env_kwargs or {})})
+        if normalize_kwargs is not None:
+            success_env = VecNormalize(success_env, training=False,
+                                       **{k: v for k, v in normalize_kwargs.items() if k != "gamma"})
     callback_kwargs = dict(callback_kwargs or {})
     # ``callback_kwargs["method"]`` may be a method spec with settings (of this method or another: those this one
     # takes carry over).
@@ -263,6 +314,8 @@ def run_curriculum(
     run = CurriculumRun()
 
     def sync(loop: LoopResult) -> None:
+        if success_env is not None:  # kept in the row, so that the checkpoint saved after this keeps it too
+            loop.rows[-1]["success_rate"] = evaluate_success(loop.model, success_env, n_success_episodes)
         run.rows, run.last_coverage, run.eval_seconds = loop.rows, evaluator.last, loop.eval_seconds
         if on_eval is not None:
             on_eval(run, loop.model, callback)
@@ -295,4 +348,6 @@ def run_curriculum(
     run.learner_env_steps = int(loop.model.num_timesteps)
     run.model, run.callback = loop.model, callback
     loop.venv.close()
+    if success_env is not None:
+        success_env.close()
     return run

@@ -68,3 +68,35 @@ def test_the_on_policy_suites_keep_their_labels_and_the_oracles_rollouts(bench):
     assert (oracle["n_rollouts"], oracle["max_batches"]) == (2, 2)
     oracle = _settings(bench, "pointmass", "sb3_goalgan/PointMass3D-v0", "oracle")["method"]
     assert (oracle["n_rollouts"], oracle["max_batches"]) == (1, 5)
+
+
+def _fetch_settings(bench, suite: str, method: str, overrides: dict | None = None) -> tuple[dict, dict]:
+    """The run kwargs and resolved curriculum settings of a FetchPickAndPlace job (an off-policy HER learner)."""
+    job = bench.Job(suite, "FetchPickAndPlace-v4", method, 0, overrides=json.dumps(overrides) if overrides else "")
+    kwargs = run_kwargs_from_entry(bench._entry(job), bench.SUITES[suite].algo)
+    callback = dict(kwargs["callback_kwargs"])
+    spec = switch_method(callback.pop("method", None), kwargs["method"])
+    return kwargs, GoalGANCallback(method=spec, preset="off_policy_her", **callback).settings
+
+
+def test_the_pick_and_place_suites_run_the_off_policy_preset_at_fetchs_scale(bench):
+    kwargs, goalgan = _fetch_settings(bench, "pnp_curriculum", "goalgan")
+    assert (kwargs["learner"], kwargs["reward_type"], kwargs["wrapper_kwargs"]) == (
+        "tqc_her", "env", {"terminate_on_success": False})  # Fetch's own -1 / 0 reward and 50-step episodes
+    assert kwargs["normalize_kwargs"] is None
+    assert goalgan["labeler"]["name"] == "predictor" and goalgan["method"]["coll_eps"] == 0.05
+    assert set(_guards(goalgan)) == {"stall", "replay"} and goalgan["method"]["seed_goals"] is None
+    for method in ("uniform", "mega", "env_goals"):
+        kwargs, settings = _fetch_settings(bench, "pnp_curriculum", method)
+        assert kwargs["method"] == settings["method"]["name"] == method and settings["guards"] == []
+    options = bench.SUITES["pnp_curriculum"].options
+    assert options["success_episodes"] == 100 and "goalgan" in options["pictures"]
+
+    kwargs, goalgan = _fetch_settings(bench, "pnp_goalgail_curriculum", "goalgan")
+    assert kwargs["learner"] == "goalgail_tqc" and kwargs["learner_kwargs"]["mode"] == "goalgail"
+    assert kwargs["normalize_kwargs"]["norm_obs"] is True
+    assert goalgan["method"]["seed_goals"] is None  # off until measured; one override away:
+    seeded = {"curriculum": {"method": {"name": "goalgan", "seed_goals": "demos"}}}
+    _, seeded = _fetch_settings(bench, "pnp_goalgail_curriculum", "goalgan", seeded)
+    assert seeded["method"] == {**goalgan["method"], "seed_goals": "demos"}
+    assert bench.SUITES["pnp_goalgail_curriculum"].options["n_demos"] == 20
