@@ -25,6 +25,7 @@ from aggregate import Group, _interval, finished_jobs, load_groups, separated
 from suites import SUITES
 
 from sb3_goalgan.common.io import atomic_write_json, atomic_write_text, read_json
+from sb3_goalgan.common.results import read_rows
 from sb3_goalgan.common.stats import bootstrap_ci
 
 MET, NOT_MET, NOT_SHOWN, NOT_MEASURED = "met", "not met", "not shown", "not measured"
@@ -213,6 +214,35 @@ def every_seed_steady(groups: Groups, suite: str, env: str, method: str,
                                         f"{len(group.seeds if seeds is None else seeds)} seeds steady")
 
 
+def _job_prefix(suite: str, tag: str) -> str:
+    return f"{suite}-{tag}" if tag else suite
+
+
+def reruns_identical(folder: str, suite: str, rerun_tag: str = "rerun", original_tag: str = "",
+                     method: str = "goalgan") -> Verdict:
+    """Target: every finished ``method`` job of ``suite`` under ``rerun_tag`` (the same settings run again on the
+    current code) has the rows of the committed job under ``original_tag`` it repeats, evaluation for evaluation
+    (env steps and metric equal, up to the rerun's last row)."""
+    rerun, original = _job_prefix(suite, rerun_tag), _job_prefix(suite, original_tag)
+    target = f"{suite}: every finished {rerun} {method} job repeats the rows of {original} exactly"
+    reruns = finished_jobs(folder, f"{rerun}__*__{method}__s*.json")
+    if not reruns:
+        return Verdict(target, NOT_MEASURED, f"no finished {rerun} {method} job")
+    same, differ = [], []
+    for csv_path, _, rows in reruns:
+        job = os.path.basename(csv_path)[len(rerun) + 2: -len(".csv")]  # <env>__<method>__s<seed>
+        before_path = os.path.join(folder, f"{original}__{job}.csv")
+        before = read_rows(before_path) if os.path.exists(before_path) else []
+        equal = bool(before) and len(rows) <= len(before) and all(
+            a["env_steps"] == b["env_steps"] and a.get(key) == b.get(key)
+            for a, b in zip(rows, before) for key in ("coverage", "success_rate"))
+        (same if equal else differ).append(f"{job} ({len(rows)} rows)" if before else f"{job} (no {original} job)")
+    figure = f"{len(same)} of {len(reruns)} identical" + (": " + ", ".join(same) if same else "")
+    if differ:
+        figure += "; differ: " + ", ".join(differ)
+    return Verdict(target, NOT_MET if differ else MET, figure)
+
+
 def all_finished(groups: Groups, suite: str, env: str, methods: Sequence[str], target: str,
                  seeds: Sequence[int] | None = None) -> Verdict:
     """Target: every one of ``methods`` finished on ``seeds`` (default: its suite's): a table the issue asks for."""
@@ -368,6 +398,8 @@ def preset_targets(folder: str) -> list[Verdict]:
                                "goalgan", 500_000) for n in range(2, 7)]
     out.append(not_below_interval(groups, "umaze_trpo", "PointMaze_UMaze-v3", "umaze_trpo-rerun/goalgan", "goalgan",
                                   1_000_000))
+    out += [reruns_identical(folder, "pointmass"), reruns_identical(folder, "umaze_trpo"),
+            reruns_identical(folder, "medium_sac", rerun_tag="", original_tag="ngoals200-frontier")]
     return _of_topic("presets", out)
 
 

@@ -186,3 +186,20 @@ def test_issue_options_are_read_from_the_resolved_settings_or_an_earlier_jobs_ke
     earlier = GoalGANCallback(labeler={"name": "both", "n_rollouts": 1}, guards=[], preset="off_policy_her").settings
     assert not targets.with_issue_options({"curriculum_settings": earlier})
     assert targets.with_issue_options({"callback_kwargs": PREDICTOR_KWARGS})  # a job JSON written before presets
+
+
+def test_a_rerun_is_identical_only_if_every_row_repeats(targets, tmp_path):
+    folder, env = str(tmp_path), "sb3_goalgan/PointMass4D-v0"
+    rows = [(0, 0.01), (83_000, 0.46), (164_000, 0.71)]
+    for seed in (0, 1):
+        _job(folder, "pointmass", env, "goalgan", seed, rows)
+    _job(folder, "pointmass-rerun", env, "goalgan", 0, rows[:2])  # shorter, the same rows: identical
+    verdict = targets.reruns_identical(folder, "pointmass")
+    assert verdict.status == "met" and verdict.figure.startswith("1 of 1 identical"), verdict.figure
+    _job(folder, "pointmass-rerun", env, "goalgan", 1, [*rows[:2], (164_000, 0.72)])  # one coverage differs
+    verdict = targets.reruns_identical(folder, "pointmass")
+    assert verdict.status == "not met" and "differ: sb3_goalgan_PointMass4D-v0__goalgan__s1" in verdict.figure
+    # The suite's own job against a tag's (a variant whose settings became the suite's own).
+    _job(folder, "medium_sac-frontier", "PointMaze_Medium-v3", "goalgan", 0, rows)
+    _job(folder, "medium_sac", "PointMaze_Medium-v3", "goalgan", 0, rows)
+    assert targets.reruns_identical(folder, "medium_sac", rerun_tag="", original_tag="frontier").status == "met"
