@@ -779,5 +779,11 @@ class GoalGANCallback(BaseCallback):
         self._check_compatible(state, source)
         if self.label_env is None:  # not set up yet (_init_callback builds the parts' state)
             self._pending_state, self._pending_path = state, source
+            if self.preset == AUTO and self.preset_name is None and state.get("preset") is not None:
+                # Until it is attached, a callback that chooses its preset from the learner reports the settings
+                # it was saved with (a job resumed at its budget trains no more, so it is never attached); attaching
+                # chooses again and refuses a learner of another family (_check_compatible).
+                self.preset_name = state["preset"]
+                self._configure(self.preset_name)
         else:
             self._apply_state(state, source)

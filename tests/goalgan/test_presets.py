@@ -142,6 +142,19 @@ def test_the_curriculum_file_loads_with_weights_only_and_a_pickle_payload_is_ref
         GoalGANCallback().load(tmp_path / "partial.pt")
 
 
+def test_a_loaded_curriculum_reports_the_settings_it_was_saved_with_before_it_is_attached(tmp_path):
+    """A job resumed at its budget trains no more, so its callback is never attached: its settings must still be
+    the resolved ones it was saved with (the preset's), not the classes' defaults."""
+    cb, path = _saved(tmp_path)
+    loaded = GoalGANCallback(method=TINY_GAN, n_goals=6, steps_per_iteration=64, seed=1)  # the same arguments
+    assert loaded.settings["preset"] is None and loaded.settings["labeler"]["name"] == "episodes"
+    loaded.load(path)
+    assert loaded.settings == cb.settings and loaded.settings["preset"] == "on_policy"
+    # Attaching still chooses the preset from the learner and refuses another family.
+    with pytest.raises(ValueError, match="preset 'on_policy' .this callback: 'off_policy_her'"):
+        _attached(loaded, _sac())
+
+
 def test_a_saved_curriculum_that_does_not_fit_is_refused_naming_what_differs(tmp_path):
     _, path = _saved(tmp_path)
     with pytest.raises(ValueError, match=f"{path}.*method 'goalgan' .this callback: 'uniform'"):
