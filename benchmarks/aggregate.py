@@ -309,9 +309,14 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
             continue
         at = row.get("at") or min(g.common_end for _, g in found)
         values = {m: _at(g, at) for m, g in found}
-        # Steps to the threshold within the same horizon for every method (a method run longer is not penalised).
-        to = {m: summarize_group(g, max(1, at), [row["threshold"]], horizon=at)["steps_to"][str(row["threshold"])]
-              for m, g in found}
+        # Steps to the threshold within the same horizon for every method, so that a method run longer is not
+        # penalised: the shortest run among the methods with a seed that never got there within its own run (a
+        # method whose every seed got there, e.g. a run stopped once it did, bounds nothing: its steps are known).
+        unfinished = [g.common_end for _, g in found if any(c for _, c in g.steps_to(row["threshold"]))]
+        horizon = min(unfinished) if unfinished else max(g.common_end for _, g in found)
+        horizon = max(horizon, at)
+        to = {m: summarize_group(g, max(1, at), [row["threshold"]], horizon=horizon)["steps_to"][
+            str(row["threshold"])] for m, g in found}
         seeds = ", ".join(f"{m} {len(g.seeds)}" for m, g in found)
         at_cell = "; ".join(f"{m} {v['mean']:.3f} {_ci(v, '{:.3f}'.format)}" for m, v in values.items())
         to_cell = "; ".join(f"{m} {_steps_cell(t)}" for m, t in to.items())
@@ -331,7 +336,8 @@ def headline_table(groups: dict[tuple[str, str, str], Group], rows: Sequence[dic
                 if sooner(to[first], to[second]):
                     verdicts[-1] += f" (sooner to {row['threshold']}: {first})"
         title = f"[{row['title']}]({row['plot']})" if row.get("plot") else row["title"]  # its curves' PNG
-        lines.append(f"| {title} at {_k(at)} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
+        within = "" if horizon == at else f", steps to {row['threshold']} within {_k(horizon)}"
+        lines.append(f"| {title} at {_k(at)}{within} (`{row['command']}`) | {seeds} | {at_cell} | {to_cell} "
                      f"| {'; '.join(verdicts) or '-'} |")
     if len(lines) == 2:
         lines = [f"No comparison rests on {min_seeds} finished seeds yet."]

@@ -59,7 +59,9 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          suite="umaze_sac_neg", env="PointMaze_UMaze-v3",
          methods=["goalgan", "umaze_sac_neg-predictor/goalgan", "umaze_sac_neg-rollout-labels/goalgan",
                   "uniform_feasible"],
-         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 2` and `{_RUN} --suite "
+         # The suite's own seeds 0 and 1 stopped at 41k, after passing 0.9.
+         threshold=0.9, command=f"{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 0 1 --steps 40000` and "
+                                f"`{_RUN} --suite umaze_sac_neg --methods goalgan --seeds 2` and `{_RUN} --suite "
                                 f"umaze_sac_neg --methods goalgan --seeds 0 1 2 --tag rollout-labels --overrides "
                                 f"'{json.dumps(ROLLOUT_LABELS)}'"),
     # The Goal GAN issue's curriculum options (success-model labels, stall push, goal replay) as a --tag variant.
@@ -89,7 +91,10 @@ _GOALGAN_HEADLINES: list[dict[str, Any]] = [
          env="PointMaze_Medium-v3",
          methods=["goalgan", "medium_sac-ngoals200-frontier/goalgan", "medium_sac-ngoals200/goalgan",
                   "medium_sac-ngoals20/goalgan", "uniform_feasible"],
-         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --steps 200000` and "
+         # The suite's own jobs ran to their first evaluation >= 0.9 (seed 1: one more) and finished there.
+         threshold=0.9, command=f"{_RUN} --suite medium_sac --methods goalgan --seeds 0 --steps 163000` and `{_RUN} "
+                                f"--suite medium_sac --methods goalgan --seeds 1 --steps 83000` and `{_RUN} --suite "
+                                f"medium_sac --methods goalgan --seeds 2 --steps 143000` and "
                                 f"`{_RUN} --suite medium_sac --methods goalgan --seeds 0 1 2 --tag ngoals200-frontier "
                                 f"--overrides '{json.dumps(FRONTIER)}'` and `{_RUN} --suite medium_sac --methods "
                                 "goalgan --seeds 0 1 2 --tag ngoals200 --overrides '{\"curriculum\": {\"n_goals\": "

@@ -135,6 +135,18 @@ def test_steps_to_a_threshold_within_a_horizon(agg, tmp_path):
     assert "goalgan >= 1k [-] (1k+); uniform >= 1k [-] (1k+)" in row  # both censored at 600 (shown as 1k)
 
 
+def test_a_run_stopped_once_it_got_there_does_not_shorten_the_others_horizon(agg, tmp_path):
+    _write(tmp_path, "e", "goalgan", 0, [(0, 0.1), (30_000, 0.96)])  # stopped at its first evaluation >= 0.95
+    _write(tmp_path, "e", "uniform", 0, [(0, 0.1), (50_000, 0.5), (80_000, 0.97), (100_000, 0.97)])  # at 80k
+    _write(tmp_path, "e", "mega", 0, [(0, 0.1), (90_000, 0.5)])  # never gets there: the horizon is its 90k
+    groups = agg.load_groups(str(tmp_path), "coverage")
+    row = agg.headline_table(groups, [dict(title="T", suite="e", env="PointMaze_UMaze-v3", threshold=0.95,
+                                           methods=["goalgan", "uniform", "mega"], command="c")],
+                             min_seeds=1).splitlines()[2]
+    assert row.startswith("| T at 30k, steps to 0.95 within 90k (`c`)"), row
+    assert "goalgan 30k [-] (30k); uniform 80k [-] (80k); mega >= 90k [-] (90k+)" in row, row
+
+
 def test_headline_table_states_who_reaches_the_threshold_sooner(agg, tmp_path):
     # Both end at 1.0; "fast" reaches 0.9 at 1000-1200, "slow" at 2900-3100; "late" never on one seed (censored).
     for seed in range(3):
