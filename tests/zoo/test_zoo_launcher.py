@@ -137,8 +137,9 @@ def _entries():
     for conf in sorted(glob.glob(os.path.join(CONFIGS, "*.yml"))):
         with open(conf) as f:
             config = yaml.safe_load(f)
-        name = os.path.basename(conf)[:-4]  # goalgail.yml / goalgail_<learner>.yml: the algo; goalgan_<algo>.yml
-        algo = name if name.startswith("goalgail") else name.split("_")[-1]
+        # goalgail.yml / goalgail_<learner>.yml: the algo; goalgan_<algo>.yml (e.g. goalgan_goalgail_tqc.yml): <algo>
+        name = os.path.basename(conf)[:-4]
+        algo = name if name.startswith("goalgail") else name.split("_", 1)[1]
         for env in config:
             yield pytest.param(conf, algo, env, id=f"{os.path.basename(conf)}:{env}")
 
