@@ -21,6 +21,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_goalgan.goals.coverage import model_obs
+
 
 def has_critic(model: BaseAlgorithm) -> bool:
     """Whether :func:`start_state_values` can score goals with ``model``: an actor-critic off-policy learner (SAC,
@@ -43,9 +45,7 @@ def start_state_values(model: BaseAlgorithm, env: gym.Env, goals: np.ndarray, se
     start, _ = env.reset(seed=seed)
     obs = {key: np.repeat(np.asarray(value)[None], len(goals), axis=0) for key, value in start.items()}
     obs["desired_goal"] = np.asarray(goals, dtype=obs["desired_goal"].dtype)
-    vec_normalize = model.get_vec_normalize_env()
-    if vec_normalize is not None:
-        obs = vec_normalize.normalize_obs(obs)
+    obs = model_obs(model, obs)
     with th.no_grad():
         obs_tensor, _ = policy.obs_to_tensor(obs)
         if critic is not None:

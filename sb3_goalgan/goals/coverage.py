@@ -49,17 +49,19 @@ class CoverageResult:
     n_rollouts: int = 1
 
 
-def predict_actions(policy: PolicyLike, obs: Any, deterministic: bool = True) -> np.ndarray:
-    """Batch of actions from an SB3 model (``.predict``) or a plain callable ``obs_batch -> actions``.
+def model_obs(model: Any, obs: Any) -> Any:
+    """The env's own observations as ``model`` was trained on them: normalised with its training env's
+    ``VecNormalize`` statistics where it has one (SB3's ``predict`` and policy calls do not normalise; its evaluation
+    envs do), else unchanged."""
+    vec_normalize = model.get_vec_normalize_env() if hasattr(model, "get_vec_normalize_env") else None
+    return obs if vec_normalize is None else vec_normalize.normalize_obs(obs)
 
-    ``obs`` are the env's own observations: a model trained in ``VecNormalize`` gets them normalised with its
-    training env's statistics first (SB3's ``predict`` does not normalise; its evaluation envs do).
-    """
+
+def predict_actions(policy: PolicyLike, obs: Any, deterministic: bool = True) -> np.ndarray:
+    """Batch of actions from an SB3 model (``.predict``, on the observations :func:`model_obs` gives it) or a plain
+    callable ``obs_batch -> actions``; ``obs`` are the env's own observations."""
     if hasattr(policy, "predict"):
-        vec_normalize = policy.get_vec_normalize_env() if hasattr(policy, "get_vec_normalize_env") else None
-        if vec_normalize is not None:
-            obs = vec_normalize.normalize_obs(obs)
-        actions, _ = policy.predict(obs, deterministic=deterministic)
+        actions, _ = policy.predict(model_obs(policy, obs), deterministic=deterministic)
     elif callable(policy):
         actions = policy(obs)
     else:
