@@ -187,7 +187,7 @@ def not_below_interval(groups: Groups, suite: str, env: str, method: str, refere
 def separated_above(groups: Groups, suite: str, env: str, method: str, others: Sequence[str], steps: float) -> Verdict:
     """Target: ``method``'s 95% interval at ``steps`` above each of ``others``' (no overlap)."""
     target = f"{suite} {env}: {method} at {steps / 1000:.0f}k separated above {', '.join(others)}"
-    figures, ok = [], True
+    figures, ok, va = [], True, None
     for other in others:
         va, vb, why = _pair_at(groups, suite, env, method, other, steps)
         if va is None or vb is None:
@@ -195,8 +195,8 @@ def separated_above(groups: Groups, suite: str, env: str, method: str, others: S
         above = np.mean(va) > np.mean(vb) and separated(_interval(va), _interval(vb))
         ok &= bool(above)
         figures.append(f"{other} {_interval_text(vb)}{'' if above else ' (not separated)'}")
-        head = f"{method} {_interval_text(va)} vs "
-    return Verdict(target, MET if ok else NOT_MET, head + "; ".join(figures))
+    assert va is not None, "separated_above needs at least one other method"
+    return Verdict(target, MET if ok else NOT_MET, f"{method} {_interval_text(va)} vs " + "; ".join(figures))
 
 
 def every_seed_steady(groups: Groups, suite: str, env: str, method: str,
@@ -206,12 +206,11 @@ def every_seed_steady(groups: Groups, suite: str, env: str, method: str,
     group, why = _group(groups, suite, env, method, seeds)
     if group is None:
         return Verdict(target, NOT_MEASURED, why)
+    chosen = group.seeds if seeds is None else list(seeds)
     misses = [f"seed {seed}: best {values.max():.2f}, last 3 {', '.join(f'{v:.2f}' for v in values[-3:])}"
-              for seed in (group.seeds if seeds is None else seeds)
-              for values in [group.curves[seed][1]] if values[-3:].min() < values.max() - within]
+              for seed in chosen for values in [group.curves[seed][1]] if values[-3:].min() < values.max() - within]
     return Verdict(target, NOT_MET if misses else MET,
-                   "; ".join(misses) or f"{len(group.seeds if seeds is None else seeds)} of "
-                                        f"{len(group.seeds if seeds is None else seeds)} seeds steady")
+                   "; ".join(misses) or f"{len(chosen)} of {len(chosen)} seeds steady")
 
 
 def _job_prefix(suite: str, tag: str) -> str:
@@ -328,9 +327,9 @@ def _costly(info: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     return None if steps <= 0.15 and time <= 0.15 else f"{steps:.0%} of env steps, {time:.0%} of train time"
 
 
-def goalgan_targets(folder: str) -> list[Verdict]:
+def goalgan_targets(folder: str, groups: Groups | None = None) -> list[Verdict]:
     """The first Goal GAN targets: the mazes' ratios to the baselines, stability, no stall, the curriculum's cost."""
-    groups = load_groups(folder, "coverage", finished_only=True)
+    groups = groups if groups is not None else load_groups(folder, "coverage", finished_only=True)
     out = [steps_ratio(groups, suite, env, "goalgan", "uniform", 0.9, 0.5)
            for suite, env in (("medium_sac", "PointMaze_Medium-v3"), ("large_sac", "PointMaze_Large-v3"),
                               ("antumaze_sac", "AntMaze_UMaze-v5"))]
@@ -387,11 +386,11 @@ def goalgail_targets(folder: str) -> list[Verdict]:
     return _of_topic("goalGAIL", out)
 
 
-def preset_targets(folder: str) -> list[Verdict]:
+def preset_targets(folder: str, groups: Groups | None = None) -> list[Verdict]:
     """The presets' targets: each suite's own Goal GAN (no ``--tag``: the preset, plus the multi-path maze's own
     settings) as fast as the variants it replaced, and the on-policy rows kept on a rerun of the current code
     (``--tag rerun``, the same command)."""
-    groups = load_groups(folder, "coverage", finished_only=True)
+    groups = groups if groups is not None else load_groups(folder, "coverage", finished_only=True)
     out = [steps_at_most(groups, "umaze_sac_neg", "PointMaze_UMaze-v3", "goalgan", 0.9, 55_000),
            steps_at_most(groups, "medium_sac", "PointMaze_Medium-v3", "goalgan", 0.9, 130_000)]
     out += [not_below_interval(groups, "pointmass", f"sb3_goalgan/PointMass{n}D-v0", "pointmass-rerun/goalgan",
@@ -403,9 +402,9 @@ def preset_targets(folder: str) -> list[Verdict]:
     return _of_topic("presets", out)
 
 
-def payoff_targets(folder: str) -> list[Verdict]:
+def payoff_targets(folder: str, groups: Groups | None = None) -> list[Verdict]:
     """Where the curriculum pays off: the large maze on 3 seeds, PPO on the point mass, no forgetting in 4-D."""
-    groups = load_groups(folder, "coverage", finished_only=True)
+    groups = groups if groups is not None else load_groups(folder, "coverage", finished_only=True)
     large = ("large_sac", "PointMaze_Large-v3")
     out = [steps_ratio(groups, *large, "goalgan", "uniform", 0.8, 0.7, seeds=(0, 1, 2)),
            steps_ratio(groups, *large, "goalgan", "mega", 0.8, 1.0, seeds=(0, 1, 2))]
@@ -421,8 +420,13 @@ def payoff_targets(folder: str) -> list[Verdict]:
     return _of_topic("where the curriculum pays off", out)
 
 
-TARGETS = {"goalgan": lambda folder: goalgan_targets(folder) + preset_targets(folder) + payoff_targets(folder),
-           "goalgail": goalgail_targets}
+def coverage_targets(folder: str) -> list[Verdict]:
+    """Every coverage topic's targets, on the area's finished jobs read once."""
+    groups = load_groups(folder, "coverage", finished_only=True)
+    return goalgan_targets(folder, groups) + preset_targets(folder, groups) + payoff_targets(folder, groups)
+
+
+TARGETS = {"goalgan": coverage_targets, "goalgail": goalgail_targets}
 
 
 def markdown(verdicts: Sequence[Verdict]) -> str:
